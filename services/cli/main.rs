@@ -1,0 +1,2 @@
+//! The `socialstar` command line.
+fn main() {}

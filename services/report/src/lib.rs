@@ -1,0 +1,1 @@
+//! socialstar-report: figures (SVG) and tables for evaluations and training runs.
