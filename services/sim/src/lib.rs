@@ -12,3 +12,7 @@ pub mod obstacles;
 pub use geometry::Vec2;
 pub mod grid;
 pub mod scenario;
+pub mod robot;
+pub mod env;
+pub mod policy;
+pub mod eval;

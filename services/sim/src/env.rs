@@ -1,0 +1,697 @@
+//! The environment, Gymnasium-style: `reset(seed)` gives the first observation, `step(action)`
+//! the next one with the reward of Eq. 9, the episode flags and an info record.
+//!
+//! Outcomes and rewards use the true state; only the pedestrians the robot observes carry noise.
+//! Each episode seed feeds separate streams (scenario, crowd, noise, exploration), so two policies
+//! on the same seed meet the same crowd while the robot stays invisible to it.
+
+use crate::crowd::{orca::OrcaParams, sfm::SfmParams, Agent, Behavior, Crowd, Human};
+use crate::geometry::{closest_approach, wrap_angle, Vec2};
+use crate::grid::{astar, smooth_path, DistanceField, OccupancyGrid};
+use crate::obstacles::ObstacleSet;
+use crate::robot::{Action, Motion, Robot};
+use crate::scenario::{Kinematics, Scenario, ScenarioError};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{FRAC_PI_3, FRAC_PI_4};
+use std::sync::Arc;
+
+/// The independent random streams of an episode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stream {
+    /// Placing generated pedestrians.
+    Scenario = 1,
+    /// Anything random in the crowd's own motion.
+    Crowd = 2,
+    /// Observation noise.
+    Noise = 3,
+    /// The agent's exploration.
+    Exploration = 4,
+}
+
+/// The generator for `stream` of episode `seed`.
+pub fn stream_rng(seed: u64, stream: Stream) -> ChaCha8Rng {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    rng.set_stream(stream as u64);
+    rng
+}
+
+/// The constants of the reward (Eq. 9). Defaults are the paper's where it gives them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RewardConfig {
+    /// Reward for a collision with a pedestrian or an obstacle (paper: −400).
+    pub collision: f64,
+    /// Reward for reaching the goal (paper: +1500).
+    pub goal: f64,
+    /// Reward when the time limit passes (paper: −1500).
+    pub timeout: f64,
+    /// d_c: closer than this to a pedestrian (edge to edge, m) is discomfort (0.5).
+    pub discomfort_distance: f64,
+    /// The discomfort penalty is `discomfort_scale · (d_min − d_c)` (paper: 200).
+    pub discomfort_scale: f64,
+    /// g_off in robot radii: the goal counts as reached when d_g < this · r (paper: 2).
+    pub goal_offset_radii: f64,
+    /// Field of view of the progress term (rad; paper: π/3, or π/6).
+    pub fov: f64,
+    /// α of the progress term (not in the paper).
+    pub alpha: f64,
+    /// T of the progress term (s): a constant, not each scenario's limit, so the scale does
+    /// not change between scenarios.
+    pub progress_time: f64,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            collision: -400.0,
+            goal: 1500.0,
+            timeout: -1500.0,
+            discomfort_distance: 0.5,
+            discomfort_scale: 200.0,
+            goal_offset_radii: 2.0,
+            fov: FRAC_PI_3,
+            alpha: 1.0,
+            progress_time: 25.0,
+        }
+    }
+}
+
+/// How an episode stands after a step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    Running,
+    Success,
+    Collision,
+    Timeout,
+}
+
+/// What the reward of one step depends on; the environment and the agent's lookahead fill it
+/// in the same way, so they agree on every branch.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepEvents {
+    /// Smallest edge-to-edge distance to a pedestrian during the step (∞ with none).
+    pub d_min: f64,
+    /// Whether the robot touched a static obstacle during the step.
+    pub hit_obstacle: bool,
+    /// d_g after the step.
+    pub d_g: f64,
+    /// Time after the step (s).
+    pub time: f64,
+    /// θ_{g^l} at the pose after the step.
+    pub theta_gl: f64,
+    /// The action's linear speed over v_pref.
+    pub speed_ratio: f64,
+}
+
+impl RewardConfig {
+    /// Eq. 9, first matching branch: collision, goal, timeout, discomfort, progress.
+    pub fn evaluate(&self, e: &StepEvents, radius: f64, dt: f64, time_limit: f64) -> (f64, Outcome) {
+        if e.d_min < 0.0 || e.hit_obstacle {
+            (self.collision, Outcome::Collision)
+        } else if e.d_g < self.goal_offset_radii * radius {
+            (self.goal, Outcome::Success)
+        } else if e.time >= time_limit - 1e-9 {
+            (self.timeout, Outcome::Timeout)
+        } else if e.d_min < self.discomfort_distance {
+            (self.discomfort_scale * (e.d_min - self.discomfort_distance), Outcome::Running)
+        } else {
+            let progress = self.alpha
+                * (self.fov - e.theta_gl.abs())
+                * self.progress_time
+                * dt
+                * e.speed_ratio;
+            (progress, Outcome::Running)
+        }
+    }
+}
+
+/// Everything about the environment that is not drawn from the scenario file.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    pub reward: RewardConfig,
+    /// n: how many nearest pedestrians the observation keeps (7).
+    pub observed_humans: usize,
+    /// Arc length along the A* path within which the local goal lies (m; SARL*'s 2.5).
+    pub lookahead: f64,
+    /// Largest heading change of one unicycle step (rad; π/4).
+    pub max_rotation: f64,
+    /// γ of the discounted return; the per-step discount is γ^Δt (0.99).
+    pub gamma: f64,
+    pub sfm: SfmParams,
+    pub orca: OrcaParams,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        Self {
+            reward: RewardConfig::default(),
+            observed_humans: 7,
+            lookahead: 2.5,
+            max_rotation: FRAC_PI_4,
+            gamma: 0.99,
+            sfm: SfmParams::default(),
+            orca: OrcaParams::default(),
+        }
+    }
+}
+
+/// One pedestrian as the robot observes it (world frame, with noise).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HumanObs {
+    pub pos: Vec2,
+    pub vel: Vec2,
+    pub radius: f64,
+}
+
+/// What the robot knows at a decision: its own state exactly, the pedestrians with noise, and
+/// its plan (d_g and the local goal).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Observation {
+    pub pos: Vec2,
+    pub vel: Vec2,
+    pub heading: f64,
+    pub radius: f64,
+    pub v_pref: f64,
+    pub goal: Vec2,
+    pub local_goal: Vec2,
+    /// A* path length to the goal (m).
+    pub d_g: f64,
+    /// Heading minus the direction to the local goal, in (−π, π].
+    pub theta_gl: f64,
+    /// Time since the episode began (s).
+    pub time: f64,
+    /// Every pedestrian, in the crowd's order.
+    pub humans: Vec<HumanObs>,
+}
+
+/// The robot-centred joint state J_t (Eq. 1–2) as the value network reads it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct JointState {
+    /// [d_g, θ_{g^l}, v_x, v_y, r, v_pref], frame: origin at the robot, x toward g^l.
+    pub robot: [f32; 6],
+    /// [p_x, p_y, v_x, v_y, r_k + r] of the nearest pedestrians (nearest first, at most n);
+    /// missing ones are padding, masked out by the network.
+    pub humans: Vec<[f32; 5]>,
+}
+
+/// The frame of J_t: origin at `origin`, x-axis at angle `axis`.
+#[derive(Debug, Clone, Copy)]
+pub struct Frame {
+    origin: Vec2,
+    cos: f64,
+    sin: f64,
+}
+
+impl Frame {
+    /// The robot frame for a robot at `pos` whose x-axis points to `local_goal` (its heading
+    /// when the local goal is on top of it).
+    pub fn toward(pos: Vec2, local_goal: Vec2, heading: f64) -> (Self, f64) {
+        let d = local_goal - pos;
+        let axis = if d.norm_squared() > 1e-12 { d.y.atan2(d.x) } else { heading };
+        (Self { origin: pos, cos: axis.cos(), sin: axis.sin() }, axis)
+    }
+
+    /// A world vector in the frame (rotation only).
+    #[inline]
+    pub fn rotate(&self, v: Vec2) -> Vec2 {
+        Vec2::new(self.cos * v.x + self.sin * v.y, -self.sin * v.x + self.cos * v.y)
+    }
+
+    /// A world point in the frame.
+    #[inline]
+    pub fn point(&self, p: Vec2) -> Vec2 {
+        self.rotate(p - self.origin)
+    }
+}
+
+impl Observation {
+    /// Fills `out` with J_t keeping the `n` nearest pedestrians.
+    pub fn joint_state(&self, n: usize, out: &mut JointState) {
+        let (frame, _) = Frame::toward(self.pos, self.local_goal, self.heading);
+        let v = frame.rotate(self.vel);
+        out.robot = [
+            self.d_g as f32,
+            self.theta_gl as f32,
+            v.x as f32,
+            v.y as f32,
+            self.radius as f32,
+            self.v_pref as f32,
+        ];
+        out.humans.clear();
+        for (i, h) in self.nearest_humans(n) {
+            let _ = i;
+            let p = frame.point(h.pos);
+            let hv = frame.rotate(h.vel);
+            out.humans.push([
+                p.x as f32,
+                p.y as f32,
+                hv.x as f32,
+                hv.y as f32,
+                (h.radius + self.radius) as f32,
+            ]);
+        }
+    }
+
+    /// The `n` pedestrians nearest to the robot (edge distance), nearest first.
+    pub fn nearest_humans(&self, n: usize) -> impl Iterator<Item = (usize, &HumanObs)> {
+        let mut order: [(f64, usize); 64] = [(f64::INFINITY, usize::MAX); 64];
+        let keep = n.min(64);
+        let mut len = 0;
+        for (i, h) in self.humans.iter().enumerate() {
+            let d = (h.pos - self.pos).norm() - h.radius;
+            if len < keep {
+                order[len] = (d, i);
+                len += 1;
+            } else if keep > 0 && d < order[keep - 1].0 {
+                order[keep - 1] = (d, i);
+            } else {
+                continue;
+            }
+            // Insertion sort of the last entry: n is small.
+            let mut j = len - 1;
+            while j > 0 && order[j].0 < order[j - 1].0 {
+                order.swap(j, j - 1);
+                j -= 1;
+            }
+        }
+        order.into_iter().take(len).map(|(_, i)| (i, &self.humans[i]))
+    }
+}
+
+/// The per-step info record.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepInfo {
+    pub outcome: Outcome,
+    /// Smallest edge-to-edge distance to a pedestrian during the step (∞ with none).
+    pub d_min: f64,
+    /// Smallest centre-to-centre distance during the step (∞ with none).
+    pub d_min_center: f64,
+    pub hit_obstacle: bool,
+    pub d_g: f64,
+    pub local_goal: Vec2,
+}
+
+/// What [`Env::step`] returns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    pub reward: f64,
+    /// Success or collision.
+    pub terminated: bool,
+    /// The time limit passed.
+    pub truncated: bool,
+    pub info: StepInfo,
+}
+
+/// What does not change within an episode: the map, the plan toward the goal and the reward.
+/// Shared by reference with the agent's lookahead.
+#[derive(Debug, Clone)]
+pub struct World {
+    pub obstacles: ObstacleSet,
+    /// The robot's grid (inflated by its radius) and the distance field to its goal.
+    pub field: Arc<DistanceField>,
+    pub reward: RewardConfig,
+    pub dt: f64,
+    pub time_limit: f64,
+    pub lookahead: f64,
+    pub gamma: f64,
+    pub kinematics: Kinematics,
+    /// Largest heading change of one unicycle step (rad).
+    pub max_rotation: f64,
+}
+
+impl World {
+    /// The per-step discount γ^Δt.
+    pub fn step_discount(&self) -> f64 {
+        self.gamma.powf(self.dt)
+    }
+}
+
+/// Errors building an environment.
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    #[error("{0}: the map has no free cell for a robot of this radius")]
+    NoFreeCell(String),
+}
+
+/// The simulated episode.
+#[derive(Debug, Clone)]
+pub struct Env {
+    scenario: Scenario,
+    cfg: EnvConfig,
+    world: World,
+    /// Grid inflated by the pedestrians' radius, for their own routes (built when first needed).
+    human_grids: Vec<(f64, OccupancyGrid)>,
+    robot: Robot,
+    crowd: Crowd,
+    time: f64,
+    steps: usize,
+    outcome: Outcome,
+    noise: ChaCha8Rng,
+    noise_std: f64,
+    observation: Observation,
+    path_scratch: Vec<Vec2>,
+}
+
+impl Env {
+    /// An environment for `scenario`; call [`Env::reset`] before stepping.
+    pub fn new(scenario: Scenario, cfg: EnvConfig) -> Result<Self, EnvError> {
+        let spec = &scenario.spec;
+        let [lo, hi] = spec.map.bounds;
+        let grid = OccupancyGrid::new(
+            Vec2::new(lo[0], lo[1]),
+            Vec2::new(hi[0], hi[1]),
+            spec.map.resolution,
+            &scenario.obstacles,
+            spec.robot.radius,
+        );
+        let goal = Vec2::new(spec.robot.goal[0], spec.robot.goal[1]);
+        let field = DistanceField::new(grid, goal)
+            .ok_or_else(|| EnvError::NoFreeCell(scenario.source.clone()))?;
+        let world = World {
+            obstacles: scenario.obstacles.clone(),
+            field: Arc::new(field),
+            reward: cfg.reward,
+            dt: spec.time_step,
+            time_limit: spec.time_limit,
+            lookahead: cfg.lookahead,
+            gamma: cfg.gamma,
+            kinematics: spec.robot.kinematics,
+            max_rotation: cfg.max_rotation,
+        };
+        let robot = Robot {
+            pos: Vec2::new(spec.robot.start[0], spec.robot.start[1]),
+            vel: Vec2::zeros(),
+            heading: 0.0,
+            radius: spec.robot.radius,
+            v_pref: spec.robot.v_pref,
+            kinematics: spec.robot.kinematics,
+            max_rotation: cfg.max_rotation,
+        };
+        let crowd = Crowd::new(
+            Vec::new(),
+            spec.crowd.model,
+            cfg.sfm,
+            cfg.orca,
+            &scenario.obstacles,
+            spec.crowd.robot_visible,
+        );
+        let noise_std = spec.crowd.observation_noise;
+        let observation = Observation {
+            pos: robot.pos,
+            vel: Vec2::zeros(),
+            heading: 0.0,
+            radius: robot.radius,
+            v_pref: robot.v_pref,
+            goal: world.field.goal(),
+            local_goal: world.field.goal(),
+            d_g: 0.0,
+            theta_gl: 0.0,
+            time: 0.0,
+            humans: Vec::new(),
+        };
+        Ok(Self {
+            scenario,
+            cfg,
+            world,
+            human_grids: Vec::new(),
+            robot,
+            crowd,
+            time: 0.0,
+            steps: 0,
+            outcome: Outcome::Running,
+            noise: stream_rng(0, Stream::Noise),
+            noise_std,
+            observation,
+            path_scratch: Vec::with_capacity(64),
+        })
+    }
+
+    /// Starts episode `seed`: places the crowd, the robot at its start, and observes.
+    pub fn reset(&mut self, seed: u64) -> Result<&Observation, EnvError> {
+        let mut scenario_rng = stream_rng(seed, Stream::Scenario);
+        let placements = self.scenario.place_humans(&mut scenario_rng)?;
+        let mut humans = Vec::with_capacity(placements.len());
+        for p in placements {
+            let route = match p.behavior {
+                Behavior::Static => Vec::new(),
+                Behavior::Loop => p.waypoints.clone(),
+                Behavior::Goal => self.route(p.start, p.goal, p.radius),
+            };
+            humans.push(Human {
+                agent: Agent { pos: p.start, vel: Vec2::zeros(), radius: p.radius, v_pref: p.v_pref },
+                behavior: p.behavior,
+                route,
+                next: 0,
+                group: p.group,
+            });
+        }
+        let spec = &self.scenario.spec;
+        self.crowd = Crowd::new(
+            humans,
+            spec.crowd.model,
+            self.cfg.sfm,
+            self.cfg.orca,
+            &self.scenario.obstacles,
+            spec.crowd.robot_visible,
+        );
+        let start = Vec2::new(spec.robot.start[0], spec.robot.start[1]);
+        // A start inside an inflated cell snaps to the nearest free cell (SPEC §2).
+        let grid = self.world.field.grid();
+        let start = match grid.cell_of(start) {
+            Some(c) if !grid.is_occupied(c) => start,
+            _ => grid.nearest_free(start).map(|c| grid.center(c)).unwrap_or(start),
+        };
+        let goal = self.world.field.goal();
+        let heading = spec.robot.heading.unwrap_or_else(|| (goal - start).y.atan2((goal - start).x));
+        self.robot.pos = start;
+        self.robot.vel = Vec2::zeros();
+        self.robot.heading = wrap_angle(heading);
+        self.time = 0.0;
+        self.steps = 0;
+        self.outcome = Outcome::Running;
+        self.noise = stream_rng(seed, Stream::Noise);
+        let local_goal = self.world.field.local_goal(start, self.world.lookahead, &mut self.path_scratch);
+        self.observe(local_goal);
+        Ok(&self.observation)
+    }
+
+    /// A pedestrian's route from `start` to `goal`: straight with no obstacles, else A* on a
+    /// grid inflated by its radius, shortened to line-of-sight waypoints.
+    fn route(&mut self, start: Vec2, goal: Vec2, radius: f64) -> Vec<Vec2> {
+        if self.scenario.obstacles.is_empty()
+            || self.scenario.obstacles.segment_clear(start, goal, radius)
+        {
+            return vec![goal];
+        }
+        let spec = &self.scenario.spec;
+        let grid = match self.human_grids.iter().position(|(r, _)| *r == radius) {
+            Some(i) => &self.human_grids[i].1,
+            None => {
+                let [lo, hi] = spec.map.bounds;
+                let grid = OccupancyGrid::new(
+                    Vec2::new(lo[0], lo[1]),
+                    Vec2::new(hi[0], hi[1]),
+                    spec.map.resolution,
+                    &self.scenario.obstacles,
+                    radius,
+                );
+                self.human_grids.push((radius, grid));
+                &self.human_grids.last().expect("just pushed").1
+            }
+        };
+        let snap = |p: Vec2| match grid.cell_of(p) {
+            Some(c) if !grid.is_occupied(c) => Some(c),
+            _ => grid.nearest_free(p),
+        };
+        let (Some(s), Some(g)) = (snap(start), snap(goal)) else { return vec![goal] };
+        let Some(path) = astar(grid, s, g) else { return vec![goal] };
+        let mut points: Vec<Vec2> = std::iter::once(start)
+            .chain(path.cells.iter().map(|&c| grid.center(c)))
+            .chain(std::iter::once(goal))
+            .collect();
+        points.dedup();
+        smooth_path(grid, &points)
+    }
+
+    /// Refreshes the observation for the current true state and local goal.
+    fn observe(&mut self, local_goal: Vec2) {
+        let r = &self.robot;
+        let o = &mut self.observation;
+        o.pos = r.pos;
+        o.vel = r.vel;
+        o.heading = r.heading;
+        o.radius = r.radius;
+        o.v_pref = r.v_pref;
+        o.goal = self.world.field.goal();
+        o.local_goal = local_goal;
+        o.d_g = self.world.field.distance(r.pos);
+        o.theta_gl = theta_to(r.pos, r.heading, local_goal);
+        o.time = self.time;
+        o.humans.clear();
+        let noise = (self.noise_std > 0.0).then(|| Normal::new(0.0, self.noise_std).ok()).flatten();
+        for h in self.crowd.humans() {
+            let mut obs = HumanObs { pos: h.agent.pos, vel: h.agent.vel, radius: h.agent.radius };
+            if let Some(n) = &noise {
+                let mut s = || n.sample(&mut self.noise);
+                obs.pos += Vec2::new(s(), s());
+                obs.vel += Vec2::new(s(), s());
+            }
+            o.humans.push(obs);
+        }
+    }
+
+    /// Applies `action` for one decision step. Stepping a finished episode changes nothing and
+    /// returns reward 0 with the final flags.
+    pub fn step(&mut self, action: Action) -> StepResult {
+        let dt = self.world.dt;
+        if self.outcome != Outcome::Running {
+            return StepResult {
+                reward: 0.0,
+                terminated: matches!(self.outcome, Outcome::Success | Outcome::Collision),
+                truncated: self.outcome == Outcome::Timeout,
+                info: self.info(f64::INFINITY, f64::INFINITY, false),
+            };
+        }
+        let start = self.robot.pos;
+        let local_goal = self.observation.local_goal;
+        let motion: Motion = self.robot.propagate(action, dt);
+        let robot_agent = Agent {
+            pos: start,
+            vel: motion.vel,
+            radius: self.robot.radius,
+            v_pref: self.robot.v_pref,
+        };
+        self.crowd.step(dt, &robot_agent, &self.world.obstacles);
+        let (d_min, d_min_center) = self.closest_approach(start, motion.vel, dt);
+        let hit_obstacle = self.world.obstacles.swept_disc_hits(start, motion.pos, self.robot.radius);
+        self.robot.pos = motion.pos;
+        self.robot.vel = motion.vel;
+        self.robot.heading = motion.heading;
+        self.time += dt;
+        self.steps += 1;
+        let events = StepEvents {
+            d_min,
+            hit_obstacle,
+            d_g: self.world.field.distance(motion.pos),
+            time: self.time,
+            theta_gl: theta_to(motion.pos, motion.heading, local_goal),
+            speed_ratio: motion.speed_ratio,
+        };
+        let (reward, outcome) =
+            self.world.reward.evaluate(&events, self.robot.radius, dt, self.world.time_limit);
+        self.outcome = outcome;
+        let next_goal = self.world.field.local_goal(motion.pos, self.world.lookahead, &mut self.path_scratch);
+        self.observe(next_goal);
+        StepResult {
+            reward,
+            terminated: matches!(outcome, Outcome::Success | Outcome::Collision),
+            truncated: outcome == Outcome::Timeout,
+            info: self.info(d_min, d_min_center, hit_obstacle),
+        }
+    }
+
+    fn info(&self, d_min: f64, d_min_center: f64, hit_obstacle: bool) -> StepInfo {
+        StepInfo {
+            outcome: self.outcome,
+            d_min,
+            d_min_center,
+            hit_obstacle,
+            d_g: self.observation.d_g,
+            local_goal: self.observation.local_goal,
+        }
+    }
+
+    /// Smallest edge and centre distances between the robot, moving from `start` at `vel`, and
+    /// every pedestrian over the step just taken, exact on each crowd sub-step (both move in
+    /// straight lines within a sub-step).
+    fn closest_approach(&self, start: Vec2, vel: Vec2, dt: f64) -> (f64, f64) {
+        let substeps = self.crowd.substeps();
+        let h = dt / substeps as f64;
+        let mut edge = f64::INFINITY;
+        let mut center = f64::INFINITY;
+        for k in 0..substeps {
+            let before = self.crowd.trace_row(k);
+            let after = self.crowd.trace_row(k + 1);
+            let robot_at = start + vel * (k as f64 * h);
+            for ((p0, p1), human) in before.iter().zip(after).zip(self.crowd.humans()) {
+                let rel_vel = (p1 - p0) / h - vel;
+                let d = closest_approach(p0 - robot_at, rel_vel, h);
+                center = center.min(d);
+                edge = edge.min(d - human.agent.radius - self.robot.radius);
+            }
+        }
+        (edge, center)
+    }
+
+    /// The current observation.
+    pub fn observation(&self) -> &Observation {
+        &self.observation
+    }
+
+    /// The static world (map, plan, reward) shared with the agent's lookahead.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The scenario this environment runs.
+    pub fn scenario(&self) -> &Scenario {
+        &self.scenario
+    }
+
+    /// The environment configuration.
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// The robot's true state.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The pedestrians' true state.
+    pub fn humans(&self) -> &[Human] {
+        self.crowd.humans()
+    }
+
+    /// The crowd (its model and scratch), e.g. for the crowd-model robot policies.
+    pub fn crowd(&self) -> &Crowd {
+        &self.crowd
+    }
+
+    /// Seconds since the episode began.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Decision steps taken this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// How the episode stands.
+    pub fn outcome(&self) -> Outcome {
+        self.outcome
+    }
+
+    /// The robot's kinematics.
+    pub fn kinematics(&self) -> Kinematics {
+        self.robot.kinematics
+    }
+}
+
+/// θ_{g^l}: `heading` minus the direction from `pos` to `local_goal`, wrapped to (−π, π].
+#[inline]
+pub fn theta_to(pos: Vec2, heading: f64, local_goal: Vec2) -> f64 {
+    let d = local_goal - pos;
+    if d.norm_squared() < 1e-12 {
+        return 0.0;
+    }
+    wrap_angle(heading - d.y.atan2(d.x))
+}
