@@ -695,3 +695,174 @@ pub fn theta_to(pos: Vec2, heading: f64, local_goal: Vec2) -> f64 {
     }
     wrap_angle(heading - d.y.atan2(d.x))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::ScenarioLimits;
+
+    fn events() -> StepEvents {
+        StepEvents { d_min: 2.0, hit_obstacle: false, d_g: 5.0, time: 1.0, theta_gl: 0.0, speed_ratio: 1.0 }
+    }
+
+    #[test]
+    fn every_reward_branch_in_order() {
+        let cfg = RewardConfig::default();
+        let (r, dt, limit) = (0.3, 0.25, 25.0);
+        let eval = |e: StepEvents| cfg.evaluate(&e, r, dt, limit);
+        // 1. Collision beats everything, pedestrian or obstacle.
+        assert_eq!(eval(StepEvents { d_min: -0.01, d_g: 0.1, time: 30.0, ..events() }), (-400.0, Outcome::Collision));
+        assert_eq!(eval(StepEvents { hit_obstacle: true, ..events() }), (-400.0, Outcome::Collision));
+        // 2. Goal: d_g < 2r, even at the time limit.
+        assert_eq!(eval(StepEvents { d_g: 0.59, time: 25.0, ..events() }), (1500.0, Outcome::Success));
+        assert_eq!(eval(StepEvents { d_g: 0.61, ..events() }).1, Outcome::Running);
+        // 3. Timeout.
+        assert_eq!(eval(StepEvents { time: 25.0, d_min: 0.1, ..events() }), (-1500.0, Outcome::Timeout));
+        // 4. Discomfort: 200 (d_min − 0.5).
+        let (rw, o) = eval(StepEvents { d_min: 0.2, ..events() });
+        assert!((rw - 200.0 * (0.2 - 0.5)).abs() < 1e-12 && o == Outcome::Running);
+        // 5. Progress: α (FOV − |θ|) T Δt v*.
+        let (rw, _) = eval(StepEvents { theta_gl: -0.5, speed_ratio: 0.5, ..events() });
+        let expected = 1.0 * (std::f64::consts::FRAC_PI_3 - 0.5) * 25.0 * 0.25 * 0.5;
+        assert!((rw - expected).abs() < 1e-12);
+        // Facing away from the local goal costs.
+        assert!(eval(StepEvents { theta_gl: 2.0, ..events() }).0 < 0.0);
+    }
+
+    fn scenario(text: &str) -> Scenario {
+        Scenario::from_toml(text, "test.toml", ScenarioLimits::default()).unwrap()
+    }
+
+    const FAST_ROBOT: &str = r#"
+name = "pass_through"
+time_limit = 10.0
+[robot]
+start = [0.0, 0.0]
+goal = [8.0, 0.0]
+v_pref = 10.0
+kinematics = "holonomic"
+[[crowd.humans]]
+start = [1.2, 0.0]
+behavior = "static"
+[map]
+bounds = [[-2.0, -3.0], [10.0, 3.0]]
+"#;
+
+    #[test]
+    fn a_fast_robot_passing_through_a_person_within_one_step_collides() {
+        let mut env = Env::new(scenario(FAST_ROBOT), EnvConfig::default()).unwrap();
+        env.reset(0).unwrap();
+        // 2.5 m in one step: from 1.2 m in front of the person to 1.3 m past them.
+        let step = env.step(Action::Xy { vx: 10.0, vy: 0.0 });
+        let end_gap = (env.robot().pos - env.humans()[0].agent.pos).norm() - 0.6;
+        assert!(end_gap > 0.5, "the end positions alone show no contact ({end_gap})");
+        assert_eq!(step.info.outcome, Outcome::Collision);
+        assert!(step.terminated && step.reward == -400.0);
+        assert!(step.info.d_min < -0.5);
+    }
+
+    #[test]
+    fn a_fast_robot_passing_through_a_wall_within_one_step_collides() {
+        let text = FAST_ROBOT.replace(
+            "[[crowd.humans]]\nstart = [1.2, 0.0]\nbehavior = \"static\"\n",
+            "[[obstacles]]\nkind = \"segment\"\nfrom = [1.2, -1.0]\nto = [1.2, 1.0]\nthickness = 0.05\n",
+        );
+        let mut env = Env::new(scenario(&text), EnvConfig::default()).unwrap();
+        env.reset(0).unwrap();
+        let step = env.step(Action::Xy { vx: 10.0, vy: 0.0 });
+        assert!(step.info.hit_obstacle);
+        assert_eq!(step.info.outcome, Outcome::Collision);
+    }
+
+    #[test]
+    fn a_fast_pedestrian_crossing_the_robot_within_one_step_collides() {
+        let text = r#"
+name = "crossing"
+time_limit = 10.0
+[robot]
+start = [0.0, 0.0]
+goal = [0.0, 5.0]
+[crowd]
+model = "orca"
+[[crowd.humans]]
+start = [-1.3, 0.0]
+goal = [6.0, 0.0]
+v_pref = 12.0
+[map]
+bounds = [[-3.0, -3.0], [8.0, 6.0]]
+"#;
+        let mut env = Env::new(scenario(text), EnvConfig::default()).unwrap();
+        env.reset(0).unwrap();
+        let step = env.step(Action::STOP);
+        let end_gap = (env.robot().pos - env.humans()[0].agent.pos).norm() - 0.6;
+        assert!(end_gap > 0.5, "the pedestrian ends past the robot ({end_gap})");
+        assert_eq!(step.info.outcome, Outcome::Collision);
+    }
+
+    #[test]
+    fn reaching_the_goal_and_timing_out_end_the_episode() {
+        let text = r#"
+name = "empty"
+time_limit = 2.0
+[robot]
+start = [0.0, 0.0]
+goal = [1.0, 0.0]
+kinematics = "holonomic"
+[map]
+bounds = [[-2.0, -2.0], [3.0, 2.0]]
+"#;
+        let mut env = Env::new(scenario(text), EnvConfig::default()).unwrap();
+        let obs = env.reset(0).unwrap();
+        assert!((obs.d_g - 1.0).abs() < 1e-9);
+        assert!(obs.humans.is_empty());
+        let s = env.step(Action::Xy { vx: 1.0, vy: 0.0 });
+        assert_eq!(s.info.outcome, Outcome::Running);
+        assert!(s.reward > 0.0, "progress toward the local goal pays");
+        let s = env.step(Action::Xy { vx: 1.0, vy: 0.0 });
+        assert_eq!(s.info.outcome, Outcome::Success);
+        assert!(s.terminated && !s.truncated && s.reward == 1500.0);
+        // Stepping after the end changes nothing.
+        let pos = env.robot().pos;
+        assert_eq!(env.step(Action::Xy { vx: 1.0, vy: 0.0 }).reward, 0.0);
+        assert_eq!(env.robot().pos, pos);
+        env.reset(1).unwrap();
+        let mut last = None;
+        for _ in 0..8 {
+            last = Some(env.step(Action::STOP));
+        }
+        let last = last.unwrap();
+        assert_eq!(last.info.outcome, Outcome::Timeout);
+        assert!(last.truncated && !last.terminated && last.reward == -1500.0);
+    }
+
+    #[test]
+    fn joint_state_is_in_the_local_goal_frame_and_keeps_the_nearest() {
+        let mut obs = Observation {
+            pos: Vec2::new(1.0, 1.0),
+            vel: Vec2::new(0.0, 0.5),
+            heading: std::f64::consts::FRAC_PI_2,
+            radius: 0.3,
+            v_pref: 1.0,
+            goal: Vec2::new(1.0, 9.0),
+            local_goal: Vec2::new(1.0, 3.5),
+            d_g: 8.0,
+            theta_gl: 0.0,
+            time: 0.0,
+            humans: Vec::new(),
+        };
+        for k in 0..10 {
+            obs.humans.push(HumanObs { pos: Vec2::new(1.0 + k as f64, 1.0), vel: Vec2::new(-1.0, 0.0), radius: 0.3 });
+        }
+        let mut js = JointState::default();
+        obs.joint_state(7, &mut js);
+        assert_eq!(js.humans.len(), 7);
+        // x toward the local goal (world +y): the robot's velocity is all along x.
+        assert!((js.robot[2] - 0.5).abs() < 1e-6 && js.robot[3].abs() < 1e-6);
+        // Nearest first: the one at +1 m world x is at −1 m local y.
+        let h = js.humans[1];
+        assert!(h[0].abs() < 1e-6 && (h[1] + 1.0).abs() < 1e-6, "{h:?}");
+        assert!(h[2].abs() < 1e-6 && (h[3] - 1.0).abs() < 1e-6, "{h:?}");
+        assert!((h[4] - 0.6).abs() < 1e-6);
+        assert!(js.humans.windows(2).all(|w| w[0][0].hypot(w[0][1]) <= w[1][0].hypot(w[1][1])));
+    }
+}

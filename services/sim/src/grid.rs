@@ -24,6 +24,9 @@ const MOVES: [(i32, i32, f64); 8] = [
     (-1, -1, SQRT2),
 ];
 
+/// Within this distance of the goal (m), d_g is the straight-line distance when in view.
+const NEAR_GOAL: f64 = 1.0;
+
 /// A cell index (column, row).
 pub type Cell = (usize, usize);
 
@@ -438,6 +441,12 @@ impl DistanceField {
     /// `p` the straight-line distance stands in, so the value is always finite.
     #[inline]
     pub fn distance(&self, p: Vec2) -> f64 {
+        // Near the goal and in view of it, the path is the straight line: this keeps the goal
+        // test (d_g < g_off) free of the grid's quantisation.
+        let direct = (self.goal - p).norm();
+        if direct <= NEAR_GOAL && self.grid.line_of_sight(p, self.goal) {
+            return direct;
+        }
         match self.entry(p) {
             Some((_, d)) => d,
             None => (self.goal - p).norm(),
@@ -521,4 +530,169 @@ pub fn smooth_path(grid: &OccupancyGrid, points: &[Vec2]) -> Vec<Vec2> {
         i = j;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::obstacles::Polygon;
+    use proptest::prelude::*;
+
+    /// A grid with the given occupied cells, built directly (no rasterising).
+    fn grid_from(width: usize, height: usize, occupied: Vec<bool>) -> OccupancyGrid {
+        OccupancyGrid { origin: Vec2::zeros(), resolution: 1.0, width, height, occupied }
+    }
+
+    /// Textbook Dijkstra over an explicit adjacency scan, independent of the heap code above:
+    /// repeatedly settles the unsettled cell with the smallest tentative distance.
+    fn plain_dijkstra(grid: &OccupancyGrid, start: Cell) -> Vec<f64> {
+        let n = grid.width * grid.height;
+        let mut dist = vec![f64::INFINITY; n];
+        let mut done = vec![false; n];
+        dist[start.1 * grid.width + start.0] = 0.0;
+        loop {
+            let mut best = None;
+            for i in 0..n {
+                if !done[i] && dist[i].is_finite() && best.is_none_or(|b: usize| dist[i] < dist[b]) {
+                    best = Some(i);
+                }
+            }
+            let Some(i) = best else { break };
+            done[i] = true;
+            let cell = (i % grid.width, i / grid.width);
+            for dc in -1i64..=1 {
+                for dr in -1i64..=1 {
+                    if dc == 0 && dr == 0 {
+                        continue;
+                    }
+                    let (c, r) = (cell.0 as i64 + dc, cell.1 as i64 + dr);
+                    if !grid.in_map(c, r) || grid.is_occupied((c as usize, r as usize)) {
+                        continue;
+                    }
+                    let diagonal = dc != 0 && dr != 0;
+                    if diagonal
+                        && (grid.is_occupied((c as usize, cell.1)) || grid.is_occupied((cell.0, r as usize)))
+                    {
+                        continue;
+                    }
+                    let j = r as usize * grid.width + c as usize;
+                    let nd = dist[i] + if diagonal { SQRT2 } else { 1.0 };
+                    if nd < dist[j] {
+                        dist[j] = nd;
+                    }
+                }
+            }
+        }
+        dist
+    }
+
+    fn random_grid() -> impl Strategy<Value = (usize, usize, Vec<bool>, usize, usize)> {
+        (3usize..14, 3usize..14).prop_flat_map(|(w, h)| {
+            (
+                Just(w),
+                Just(h),
+                proptest::collection::vec(proptest::bool::weighted(0.3), w * h),
+                0..w * h,
+                0..w * h,
+            )
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(300))]
+
+        #[test]
+        fn astar_is_optimal_and_the_field_agrees((w, h, mut occ, s, g) in random_grid()) {
+            occ[s] = false;
+            occ[g] = false;
+            let grid = grid_from(w, h, occ);
+            let start = (s % w, s / w);
+            let goal = (g % w, g / w);
+            let reference = plain_dijkstra(&grid, start);
+            let expected = reference[g];
+            match astar(&grid, start, goal) {
+                None => prop_assert!(expected.is_infinite()),
+                Some(path) => {
+                    prop_assert!((path.length - expected).abs() < 1e-9, "A* {} vs Dijkstra {}", path.length, expected);
+                    // The path is connected, starts and ends right, and its length adds up.
+                    prop_assert_eq!(path.cells[0], start);
+                    prop_assert_eq!(*path.cells.last().unwrap(), goal);
+                    let sum: f64 = path.cells.windows(2).map(|p| octile(p[0], p[1])).sum();
+                    prop_assert!((sum - path.length).abs() < 1e-9);
+                }
+            }
+            // The goal-rooted field holds the A* length of every cell (paths are symmetric).
+            let field = DistanceField::new(grid.clone(), grid.center(start)).unwrap();
+            let from_goal = plain_dijkstra(&grid, start);
+            for i in 0..w * h {
+                let f = field.cell_distance((i % w, i / w));
+                prop_assert!((f - from_goal[i]).abs() < 1e-9 || (f.is_infinite() && from_goal[i].is_infinite()));
+            }
+        }
+    }
+
+    fn walled_field() -> DistanceField {
+        let wall = Polygon::from_segment(Vec2::new(-1.5, 2.5), Vec2::new(1.5, 2.5), 0.2).unwrap();
+        let obstacles = ObstacleSet::new(vec![wall]);
+        let grid = OccupancyGrid::new(Vec2::new(-6.0, -7.0), Vec2::new(6.0, 7.0), 0.1, &obstacles, 0.3);
+        DistanceField::new(grid, Vec2::new(0.0, 4.0)).unwrap()
+    }
+
+    #[test]
+    fn inflation_covers_the_wall_by_the_radius() {
+        let field = walled_field();
+        let grid = field.grid();
+        assert!(grid.is_occupied(grid.cell_of(Vec2::new(0.0, 2.5)).unwrap()));
+        assert!(grid.is_occupied(grid.cell_of(Vec2::new(0.0, 2.25)).unwrap()));
+        assert!(!grid.is_occupied(grid.cell_of(Vec2::new(0.0, 2.1)).unwrap()));
+        assert!(grid.is_occupied(grid.cell_of(Vec2::new(1.7, 2.5)).unwrap()));
+        assert!(!grid.is_occupied(grid.cell_of(Vec2::new(1.9, 2.5)).unwrap()));
+    }
+
+    #[test]
+    fn distance_agrees_with_astar_within_one_cell() {
+        let field = walled_field();
+        let grid = field.grid();
+        for p in [Vec2::new(0.0, -4.0), Vec2::new(0.03, 1.0), Vec2::new(-3.0, 5.0), Vec2::new(4.0, -6.0)] {
+            let path = astar(grid, grid.cell_of(p).unwrap(), field.goal_cell()).unwrap();
+            let d = field.distance(p);
+            assert!((d - path.length).abs() <= grid.resolution * 1.01, "{p:?}: field {d} vs A* {}", path.length);
+        }
+        // In free space, close to the goal, d_g is the straight-line distance.
+        assert!((field.distance(Vec2::new(0.0, 4.0))).abs() < 1e-9);
+        assert!((field.distance(Vec2::new(0.3, 4.0)) - 0.3).abs() < 0.02);
+    }
+
+    #[test]
+    fn local_goal_lies_on_the_path_at_the_lookahead() {
+        let field = walled_field();
+        let mut scratch = Vec::new();
+        // Straight run in free space, far from the wall: 2.5 m ahead, on the line to the goal.
+        let p = Vec2::new(-4.0, -5.0);
+        let g = field.local_goal(p, 2.5, &mut scratch);
+        assert!((g - p).norm() <= 2.5 + 1e-9);
+        assert!((g - p).norm() >= 2.5 * 0.9, "{}", (g - p).norm());
+        let mut path = Vec::new();
+        field.path_from(p, 2.5, &mut path);
+        let on_path = path.windows(2).any(|s| crate::geometry::point_segment_distance(g, s[0], s[1]) < 1e-9);
+        assert!(on_path, "local goal {g:?} is on the path");
+        // Just below the wall's middle, the path turns around the end: the local goal is in
+        // view and off the wall, and the remaining path from it is shorter.
+        let p = Vec2::new(0.0, 1.8);
+        let g = field.local_goal(p, 2.5, &mut scratch);
+        assert!(field.grid().line_of_sight(p, g));
+        assert!(field.distance(g) < field.distance(p) - 1.0);
+        // Near the goal the local goal is the goal itself.
+        let g = field.local_goal(Vec2::new(0.5, 4.5), 2.5, &mut scratch);
+        assert!((g - Vec2::new(0.0, 4.0)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn line_of_sight_is_blocked_by_the_wall() {
+        let field = walled_field();
+        let grid = field.grid();
+        assert!(!grid.line_of_sight(Vec2::new(0.0, 1.0), Vec2::new(0.0, 4.0)));
+        assert!(grid.line_of_sight(Vec2::new(-3.0, 1.0), Vec2::new(-3.0, 4.0)));
+        assert!(!grid.line_of_sight(Vec2::new(0.0, 0.0), Vec2::new(100.0, 0.0)), "off the map");
+    }
 }
