@@ -1,2 +1,105 @@
-//! Simulator benchmarks (filled in below).
-fn main() {}
+//! Simulator benchmarks: one decision step of the environment, the crowd step alone, and A*.
+//! Run with `cargo bench -p socialstar-sim --bench sim`; figures go to BENCHMARKS.md.
+
+use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
+use socialstar_sim::crowd::Agent;
+use socialstar_sim::env::{Env, EnvConfig};
+use socialstar_sim::grid::{astar, DistanceField, OccupancyGrid};
+use socialstar_sim::policy::{AStarFollow, Policy};
+use socialstar_sim::scenario::{Scenario, ScenarioLimits};
+use socialstar_sim::Vec2;
+use std::hint::black_box;
+
+/// A circle-crossing scenario with `count` pedestrians of `model`, optionally with paper_s4's wall.
+fn scenario(model: &str, count: usize, wall: bool) -> Scenario {
+    let wall = if wall {
+        "[[obstacles]]\nkind = \"segment\"\nfrom = [-1.5, 2.5]\nto = [1.5, 2.5]\nthickness = 0.2\n"
+    } else {
+        ""
+    };
+    let text = format!(
+        "name = \"bench\"\ntime_limit = 1000.0\n[robot]\nstart = [0.0, -4.0]\ngoal = [0.0, 4.0]\nv_pref = 1.0\n\
+         [crowd]\nmodel = \"{model}\"\nobservation_noise = 0.05\n[crowd.generator]\nkind = \"circle_crossing\"\n\
+         count = {count}\nradius = 4.0\n{wall}[map]\nresolution = 0.1\nbounds = [[-7.0, -7.0], [7.0, 7.0]]\n"
+    );
+    Scenario::from_toml(&text, "bench", ScenarioLimits::default()).expect("bench scenario")
+}
+
+/// An environment 2 s into an episode, when the crowd is converging on the centre.
+fn warmed_env(model: &str, count: usize, wall: bool) -> Env {
+    let mut env = Env::new(scenario(model, count, wall), EnvConfig::default()).expect("env");
+    env.reset(1).expect("reset");
+    let mut policy = AStarFollow;
+    for _ in 0..8 {
+        let a = policy.act(env.observation(), env.world());
+        env.step(a);
+    }
+    env
+}
+
+fn env_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("env_step");
+    for model in ["sfm", "orca"] {
+        for count in [5, 7, 20] {
+            for wall in [false, true] {
+                let env = warmed_env(model, count, wall);
+                let mut policy = AStarFollow;
+                let action = policy.act(env.observation(), env.world());
+                let id = format!("{model}/{count}/{}", if wall { "wall" } else { "open" });
+                group.bench_function(BenchmarkId::from_parameter(id), |b| {
+                    b.iter_batched_ref(|| env.clone(), |e| black_box(e.step(action)), BatchSize::SmallInput)
+                });
+            }
+        }
+    }
+    group.finish();
+}
+
+fn crowd_step(c: &mut Criterion) {
+    let mut group = c.benchmark_group("crowd_step");
+    let cases = [("orca", 5, false), ("orca", 10, false), ("orca", 20, false), ("sfm", 7, true), ("sfm", 7, false), ("sfm", 20, false)];
+    for (model, count, wall) in cases {
+        let env = warmed_env(model, count, wall);
+        let crowd = env.crowd().clone();
+        let obstacles = env.world().obstacles.clone();
+        let r = env.robot();
+        let robot = Agent { pos: r.pos, vel: r.vel, radius: r.radius, v_pref: r.v_pref };
+        let id = format!("{model}/{count}/{}", if wall { "wall" } else { "open" });
+        group.bench_function(BenchmarkId::from_parameter(id), |b| {
+            b.iter_batched_ref(|| crowd.clone(), |cr| cr.step(0.25, &robot, &obstacles), BatchSize::SmallInput)
+        });
+    }
+    group.finish();
+}
+
+fn planning(c: &mut Criterion) {
+    // A 20 m × 20 m map at 0.1 m (40 000 cells) with a long wall and an L-block in the way.
+    let text = "name = \"plan\"\ntime_limit = 10.0\n[robot]\nstart = [-9.0, -9.0]\ngoal = [9.0, 9.0]\n\
+        [[obstacles]]\nkind = \"segment\"\nfrom = [-8.0, 2.0]\nto = [6.0, 2.0]\nthickness = 0.2\n\
+        [[obstacles]]\nkind = \"polygon\"\npoints = [[2.0, -6.0], [8.0, -6.0], [8.0, -5.0], [3.0, -5.0], [3.0, 0.0], [2.0, 0.0]]\n\
+        [map]\nresolution = 0.1\nbounds = [[-10.0, -10.0], [10.0, 10.0]]\n";
+    let s = Scenario::from_toml(text, "plan", ScenarioLimits::default()).expect("plan scenario");
+    let grid = OccupancyGrid::new(Vec2::new(-10.0, -10.0), Vec2::new(10.0, 10.0), 0.1, &s.obstacles, 0.3);
+    let start = grid.cell_of(Vec2::new(-9.0, -9.0)).expect("start");
+    let goal = grid.cell_of(Vec2::new(9.0, 9.0)).expect("goal");
+    let mut group = c.benchmark_group("plan_20m_0.1");
+    group.bench_function("astar", |b| b.iter(|| black_box(astar(&grid, start, goal))));
+    group.bench_function("distance_field", |b| {
+        b.iter_batched(|| grid.clone(), |g| black_box(DistanceField::new(g, Vec2::new(9.0, 9.0))), BatchSize::SmallInput)
+    });
+    let field = DistanceField::new(grid.clone(), Vec2::new(9.0, 9.0)).expect("field");
+    let mut scratch = Vec::new();
+    group.bench_function("replan_from_field", |b| {
+        b.iter(|| {
+            let p = Vec2::new(-1.0, 0.5);
+            black_box((field.distance(p), field.local_goal(p, 2.5, &mut scratch)))
+        })
+    });
+    group.bench_function("rasterise_grid", |b| {
+        b.iter(|| black_box(OccupancyGrid::new(Vec2::new(-10.0, -10.0), Vec2::new(10.0, 10.0), 0.1, &s.obstacles, 0.3)))
+    });
+    group.finish();
+}
+
+criterion_group!(benches, env_step, crowd_step, planning);
+criterion_main!(benches);

@@ -190,7 +190,7 @@ pub struct Observation {
 }
 
 /// The robot-centred joint state J_t (Eq. 1–2) as the value network reads it.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct JointState {
     /// [d_g, θ_{g^l}, v_x, v_y, r, v_pref], frame: origin at the robot, x toward g^l.
     pub robot: [f32; 6],

@@ -1,0 +1,149 @@
+//! Checkpoints: the weights as safetensors, with a JSON record beside them (same stem, `.json`)
+//! holding what is needed to rebuild and trust the model: the network and action configuration,
+//! the training configuration, seed, steps, wall time and evaluation. Weights also travel as
+//! in-memory safetensors bytes (the learner broadcasts them).
+//!
+//! Loading validates every tensor's name and shape before any variable changes, so a bad file
+//! or message never leaves a half-written model.
+
+use crate::actions::ActionConfig;
+use crate::dqn::Network;
+use crate::model::NetworkConfig;
+use candle_core::Device;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// What went wrong with a checkpoint; each variant names the file or the tensor.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckpointError {
+    #[error("cannot read {path}: {source}")]
+    Read { path: PathBuf, source: std::io::Error },
+    #[error("cannot write {path}: {source}")]
+    Write { path: PathBuf, source: std::io::Error },
+    #[error("{path}: the record is not valid JSON for a checkpoint: {message}")]
+    Record { path: PathBuf, message: String },
+    #[error("weights are not valid safetensors: {0}")]
+    Format(String),
+    #[error("weights lack tensor `{0}`")]
+    Missing(String),
+    #[error("weights tensor `{name}` has shape {found:?}, the network expects {expected:?}")]
+    Shape { name: String, expected: Vec<usize>, found: Vec<usize> },
+    #[error("weights carry unexpected tensor `{0}` (another architecture?)")]
+    Unexpected(String),
+    #[error("weights tensor `{0}` holds a non-finite value")]
+    NonFinite(String),
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+}
+
+/// The JSON record saved beside the weights.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CheckpointRecord {
+    /// The policy these weights are for (`social-astar`, `sarl-star`).
+    pub policy: String,
+    pub network: NetworkConfig,
+    pub actions: ActionConfig,
+    /// The git commit the trainer was built from, when known.
+    #[serde(default)]
+    pub git_commit: Option<String>,
+    /// The whole training configuration, as given.
+    #[serde(default)]
+    pub config: serde_json::Value,
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default)]
+    pub env_steps: u64,
+    #[serde(default)]
+    pub episodes: u64,
+    #[serde(default)]
+    pub updates: u64,
+    #[serde(default)]
+    pub wall_time_s: f64,
+    /// Evaluation figures (e.g. metrics.json objects by scenario).
+    #[serde(default)]
+    pub evaluation: serde_json::Value,
+}
+
+/// The record's path for a weights path: same stem, `.json`.
+pub fn record_path(weights: &Path) -> PathBuf {
+    weights.with_extension("json")
+}
+
+/// The network's weights as safetensors bytes.
+pub fn to_bytes(net: &Network) -> Result<Vec<u8>, CheckpointError> {
+    let data = net.vars.data().lock().map_err(|_| CheckpointError::Format("poisoned weights lock".into()))?;
+    let tensors: Vec<(String, candle_core::Tensor)> =
+        data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
+    drop(data);
+    safetensors::serialize(tensors.iter().map(|(k, t)| (k.as_str(), t)), None)
+        .map_err(|e| CheckpointError::Format(e.to_string()))
+}
+
+/// Replaces the network's weights with `bytes` after checking every name, shape and value.
+pub fn load_bytes(net: &mut Network, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let loaded = candle_core::safetensors::load_buffer(bytes, &Device::Cpu)
+        .map_err(|e| CheckpointError::Format(e.to_string()))?;
+    {
+        let vars = net.vars.data().lock().map_err(|_| CheckpointError::Format("poisoned weights lock".into()))?;
+        for name in loaded.keys() {
+            if !vars.contains_key(name) {
+                return Err(CheckpointError::Unexpected(name.clone()));
+            }
+        }
+        for (name, var) in vars.iter() {
+            let t = loaded.get(name).ok_or_else(|| CheckpointError::Missing(name.clone()))?;
+            if t.dims() != var.dims() {
+                return Err(CheckpointError::Shape { name: name.clone(), expected: var.dims().to_vec(), found: t.dims().to_vec() });
+            }
+            let t = t.to_dtype(candle_core::DType::F32)?;
+            let all_finite = t.flatten_all()?.to_vec1::<f32>()?.iter().all(|x| x.is_finite());
+            if !all_finite {
+                return Err(CheckpointError::NonFinite(name.clone()));
+            }
+        }
+    }
+    let converted: Vec<(String, candle_core::Tensor)> = loaded
+        .into_iter()
+        .map(|(k, t)| Ok((k, t.to_dtype(candle_core::DType::F32)?)))
+        .collect::<Result<_, candle_core::Error>>()?;
+    net.vars.set(converted.iter().map(|(k, t)| (k, t)))?;
+    Ok(())
+}
+
+/// Writes `weights` (safetensors) and its record beside it.
+pub fn save(path: &Path, net: &Network, record: &CheckpointRecord) -> Result<(), CheckpointError> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Write { path: dir.to_path_buf(), source })?;
+    }
+    let bytes = to_bytes(net)?;
+    write_atomic(path, &bytes)?;
+    let json = serde_json::to_vec_pretty(record).map_err(|e| CheckpointError::Format(e.to_string()))?;
+    write_atomic(&record_path(path), &json)
+}
+
+/// Writes through a temporary file and a rename, so a crash never leaves a torn file.
+fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, bytes).map_err(|source| CheckpointError::Write { path: tmp.clone(), source })?;
+    std::fs::rename(&tmp, path).map_err(|source| CheckpointError::Write { path: path.to_path_buf(), source })
+}
+
+/// Reads a checkpoint's record.
+pub fn load_record(path: &Path) -> Result<CheckpointRecord, CheckpointError> {
+    let rpath = record_path(path);
+    let text = std::fs::read_to_string(&rpath).map_err(|source| CheckpointError::Read { path: rpath.clone(), source })?;
+    serde_json::from_str(&text).map_err(|e| CheckpointError::Record { path: rpath, message: e.to_string() })
+}
+
+/// Loads weights and record: the record says how to build the network, then the weights fill it.
+pub fn load(path: &Path, device: &Device) -> Result<(Network, CheckpointRecord), CheckpointError> {
+    let record = load_record(path)?;
+    record.network.validate().map_err(|message| CheckpointError::Record { path: record_path(path), message })?;
+    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
+    let mut net = Network::new(&record.network, device)?;
+    load_bytes(&mut net, &bytes).map_err(|e| match e {
+        CheckpointError::Format(m) => CheckpointError::Format(format!("{}: {m}", path.display())),
+        other => other,
+    })?;
+    Ok((net, record))
+}

@@ -1,0 +1,16 @@
+//! socialstar-agent: the learning core of Social A* (no network, no async).
+//!
+//! The SARL attention value network over the joint state J_t, the discrete action sets, the
+//! batched one-step lookahead (Eq. 5), the paper's "Double DQN" on a state-value function (TD(0)
+//! with a target network), the replay memory, checkpoints, and a single-process training loop.
+
+pub mod features;
+pub mod model;
+pub mod actions;
+pub mod checkpoint;
+pub mod dqn;
+pub mod lookahead;
+pub mod policy;
+pub mod replay;
+pub mod procedural;
+pub mod train;

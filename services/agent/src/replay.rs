@@ -1,0 +1,219 @@
+//! Transitions and the replay memory: a capacity-bounded ring with uniform sampling, stored as
+//! flat arrays so that inserting and sampling allocate nothing.
+
+use crate::features::{StateBatch, HUMAN_DIM, ROBOT_DIM};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+use socialstar_sim::env::JointState;
+
+/// One environment step as the learner needs it: (J_t, a_t, r_t, J_{t+1}, flags).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    pub state: JointState,
+    pub action: u16,
+    /// The environment's reward (unscaled).
+    pub reward: f32,
+    pub next_state: JointState,
+    /// The episode ended in success or collision.
+    pub terminated: bool,
+    /// The time limit passed.
+    pub truncated: bool,
+    /// The decision step Δt (s), for the per-step discount γ^Δt.
+    pub dt: f32,
+}
+
+impl Transition {
+    /// The discount the TD target applies to V̂(J_{t+1}): 0 when the episode ended (a timeout
+    /// counts as an end only if `timeout_terminal`), else γ^Δt.
+    pub fn discount(&self, gamma: f64, timeout_terminal: bool) -> f32 {
+        if self.terminated || (self.truncated && timeout_terminal) {
+            0.0
+        } else {
+            gamma.powf(self.dt as f64) as f32
+        }
+    }
+}
+
+/// A sampled minibatch: J_t, J_{t+1}, rewards and discounts.
+#[derive(Debug, Clone)]
+pub struct TransitionBatch {
+    pub states: StateBatch,
+    pub next_states: StateBatch,
+    pub rewards: Vec<f32>,
+    pub discounts: Vec<f32>,
+}
+
+impl TransitionBatch {
+    /// An empty batch for states of `slots` pedestrians.
+    pub fn new(slots: usize) -> Self {
+        Self { states: StateBatch::new(slots), next_states: StateBatch::new(slots), rewards: Vec::new(), discounts: Vec::new() }
+    }
+
+    /// Empties the batch, keeping its memory.
+    pub fn clear(&mut self) {
+        self.states.clear();
+        self.next_states.clear();
+        self.rewards.clear();
+        self.discounts.clear();
+    }
+
+    /// Number of transitions.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// Whether the batch is empty.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    /// Appends one transition.
+    pub fn push(&mut self, t: &Transition, gamma: f64, timeout_terminal: bool) {
+        self.states.push(&t.state);
+        self.next_states.push(&t.next_state);
+        self.rewards.push(t.reward);
+        self.discounts.push(t.discount(gamma, timeout_terminal));
+    }
+}
+
+/// The replay memory D of Algorithm 1.
+#[derive(Debug, Clone)]
+pub struct ReplayMemory {
+    capacity: usize,
+    /// Both states of every stored transition, slot `i` at index `i`.
+    states: StateBatch,
+    next_states: StateBatch,
+    rewards: Vec<f32>,
+    discounts: Vec<f32>,
+    head: usize,
+    inserted: u64,
+}
+
+impl ReplayMemory {
+    /// A memory of `capacity` transitions with room for `slots` pedestrians per state.
+    pub fn new(capacity: usize, slots: usize) -> Self {
+        Self {
+            capacity: capacity.max(1),
+            states: StateBatch::new(slots),
+            next_states: StateBatch::new(slots),
+            rewards: Vec::new(),
+            discounts: Vec::new(),
+            head: 0,
+            inserted: 0,
+        }
+    }
+
+    /// Stored transitions.
+    pub fn len(&self) -> usize {
+        self.rewards.len()
+    }
+
+    /// Whether nothing is stored.
+    pub fn is_empty(&self) -> bool {
+        self.rewards.is_empty()
+    }
+
+    /// Capacity.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Transitions inserted since creation (including overwritten ones).
+    pub fn inserted(&self) -> u64 {
+        self.inserted
+    }
+
+    /// Stores a transition, overwriting the oldest once full. The discount is fixed here, so
+    /// the memory holds exactly what the TD target needs.
+    pub fn push(&mut self, t: &Transition, gamma: f64, timeout_terminal: bool) {
+        let discount = t.discount(gamma, timeout_terminal);
+        if self.len() < self.capacity {
+            self.states.push(&t.state);
+            self.next_states.push(&t.next_state);
+            self.rewards.push(t.reward);
+            self.discounts.push(discount);
+        } else {
+            let i = self.head;
+            write_slot(&mut self.states, i, &t.state);
+            write_slot(&mut self.next_states, i, &t.next_state);
+            self.rewards[i] = t.reward;
+            self.discounts[i] = discount;
+        }
+        self.head = (self.head + 1) % self.capacity;
+        self.inserted += 1;
+    }
+
+    /// Fills `out` with `n` transitions drawn uniformly (with replacement).
+    pub fn sample(&self, n: usize, rng: &mut impl Rng, out: &mut TransitionBatch) {
+        out.clear();
+        if self.is_empty() {
+            return;
+        }
+        for _ in 0..n {
+            let i = rng.random_range(0..self.len());
+            out.states.push_from(&self.states, i);
+            out.next_states.push_from(&self.next_states, i);
+            out.rewards.push(self.rewards[i]);
+            out.discounts.push(self.discounts[i]);
+        }
+    }
+}
+
+/// Overwrites slot `i` of `batch` with `state`.
+fn write_slot(batch: &mut StateBatch, i: usize, state: &JointState) {
+    let n = batch.slots();
+    batch.robot[i * ROBOT_DIM..(i + 1) * ROBOT_DIM].copy_from_slice(&state.robot);
+    let kept = state.humans.len().min(n);
+    for k in 0..n {
+        let at = (i * n + k) * HUMAN_DIM;
+        if k < kept {
+            batch.humans[at..at + HUMAN_DIM].copy_from_slice(&state.humans[k]);
+            batch.mask[i * n + k] = 1.0;
+        } else {
+            batch.humans[at..at + HUMAN_DIM].fill(0.0);
+            batch.mask[i * n + k] = 0.0;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn transition(tag: f32, humans: usize) -> Transition {
+        let state = JointState { robot: [tag; 6], humans: vec![[tag; 5]; humans] };
+        Transition { state: state.clone(), action: 0, reward: tag, next_state: state, terminated: false, truncated: false, dt: 0.25 }
+    }
+
+    #[test]
+    fn ring_overwrites_the_oldest_and_keeps_masks_right() {
+        let mut m = ReplayMemory::new(3, 2);
+        for k in 0..5 {
+            m.push(&transition(k as f32, (k % 3) as usize), 0.99, true);
+        }
+        assert_eq!(m.len(), 3);
+        assert_eq!(m.inserted(), 5);
+        // Slots hold transitions 3, 4, 2.
+        assert_eq!(m.rewards, vec![3.0, 4.0, 2.0]);
+        assert_eq!(m.states.humans_in(0), 0);
+        assert_eq!(m.states.humans_in(1), 1);
+        assert_eq!(m.states.humans_in(2), 2);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(0);
+        let mut out = TransitionBatch::new(2);
+        m.sample(64, &mut rng, &mut out);
+        assert_eq!(out.len(), 64);
+        assert!(out.rewards.iter().all(|r| [2.0, 3.0, 4.0].contains(r)));
+    }
+
+    #[test]
+    fn discounts_follow_the_episode_flags() {
+        let mut t = transition(0.0, 0);
+        assert!((t.discount(0.99, true) - 0.99f32.powf(0.25)).abs() < 1e-7);
+        t.truncated = true;
+        assert_eq!(t.discount(0.99, true), 0.0);
+        assert!(t.discount(0.99, false) > 0.0, "a truncation bootstraps when timeouts are not terminal");
+        t.terminated = true;
+        assert_eq!(t.discount(0.99, false), 0.0);
+    }
+}

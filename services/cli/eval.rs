@@ -1,0 +1,99 @@
+//! `socialstar eval`: one policy on one scenario; writes metrics.json and trajectories.svg.
+
+use crate::config::Config;
+use anyhow::{bail, Context, Result};
+use clap::Args;
+use socialstar_sim::env::{Env, Outcome};
+use socialstar_sim::eval::{evaluate, Metrics};
+use socialstar_sim::policy::{baseline, Policy, BASELINES};
+use socialstar_sim::scenario::Scenario;
+use std::path::PathBuf;
+
+/// Learned policies: their names are reserved; each is refused until it is built.
+const LEARNED: [&str; 3] = ["social-astar", "sarl-star", "iarl"];
+
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// A scenario file, or a shipped scenario's name (paper_s1 … paper_s4, circle_crossing, …).
+    #[arg(long)]
+    scenario: String,
+    /// social-astar, sarl-star, iarl, orca, sfm or astar-follow.
+    #[arg(long)]
+    policy: String,
+    /// Weights of a learned policy (default: the shipped model).
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Number of episodes; episode i uses seed S + i.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// First episode seed.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Output folder (default: runs/eval/<scenario>-<policy>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Configuration file (default: the built-in configs/default.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// How many episodes to draw in trajectories.svg.
+    #[arg(long, default_value_t = 5)]
+    draw: usize,
+}
+
+/// The policy named on the command line.
+pub fn policy_by_name(name: &str, checkpoint: Option<&PathBuf>, cfg: &Config) -> Result<Box<dyn Policy + Send>> {
+    if let Some(p) = baseline(name, cfg.env.orca, cfg.env.sfm) {
+        if let Some(c) = checkpoint {
+            bail!("--checkpoint {}: policy `{name}` is not learned and takes no checkpoint", c.display());
+        }
+        return Ok(p);
+    }
+    if LEARNED.contains(&name) {
+        bail!("policy `{name}` is reserved but not built yet in this version; available now: {}", BASELINES.join(", "));
+    }
+    bail!("unknown policy `{name}`; expected one of: {}, {}", LEARNED.join(", "), BASELINES.join(", "))
+}
+
+pub fn run(args: EvalArgs) -> Result<()> {
+    if args.episodes == 0 || args.episodes > 100_000 {
+        bail!("--episodes must be in 1..=100000, got {}", args.episodes);
+    }
+    let cfg = Config::load(args.config.as_deref())?;
+    let scenario = Scenario::load(&args.scenario).context("loading the scenario")?;
+    let mut policy = policy_by_name(&args.policy, args.checkpoint.as_ref(), &cfg)?;
+    let name = scenario.spec.name.clone();
+    let out = args.out.unwrap_or_else(|| PathBuf::from(format!("runs/eval/{name}-{}", args.policy)));
+    let mut env = Env::new(scenario.clone(), cfg.env).context("building the environment")?;
+    let records = evaluate(&mut env, policy.as_mut(), args.episodes, args.seed, args.draw)?;
+    let metrics = Metrics::summarize(&name, &args.policy, args.seed, &records);
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let metrics_path = out.join("metrics.json");
+    let json = serde_json::to_string_pretty(&metrics)?;
+    std::fs::write(&metrics_path, json + "\n").with_context(|| format!("cannot write {}", metrics_path.display()))?;
+    let runs: Vec<(String, &socialstar_sim::eval::Trajectory)> = records
+        .iter()
+        .filter_map(|r| {
+            let label = match r.outcome {
+                Outcome::Success => format!("seed {}: success {:.1} s", r.seed, r.nav_time_s.unwrap_or(0.0)),
+                o => format!("seed {}: {}", r.seed, serde_json::to_value(o).ok()?.as_str()?.to_string()),
+            };
+            r.trajectory.as_ref().map(|t| (label, t))
+        })
+        .collect();
+    let svg = out.join("trajectories.svg");
+    let title = format!("{} on {name}", args.policy);
+    socialstar_report::trajectories_svg(&svg, &title, &scenario, &runs)?;
+    let nav = metrics.nav_time_s.map_or("n/a".to_string(), |m| format!("{:.2} s", m.mean));
+    let dist = metrics.min_distance_m.map_or("n/a".to_string(), |m| format!("{:.2} m", m.mean));
+    println!(
+        "{} on {name}: {} episodes, success {:.3}, collision {:.3}, timeout {:.3}, nav time {nav}, min distance {dist}\nwrote {} and {}",
+        args.policy,
+        metrics.episodes,
+        metrics.success_rate,
+        metrics.collision_rate,
+        metrics.timeout_rate,
+        metrics_path.display(),
+        svg.display()
+    );
+    Ok(())
+}
