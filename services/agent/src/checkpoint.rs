@@ -140,7 +140,7 @@ pub fn load(path: &Path, device: &Device) -> Result<(Network, CheckpointRecord),
     let record = load_record(path)?;
     record.network.validate().map_err(|message| CheckpointError::Record { path: record_path(path), message })?;
     let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
-    let mut net = Network::new(&record.network, device)?;
+    let mut net = Network::new(&record.network, device, 0)?;
     load_bytes(&mut net, &bytes).map_err(|e| match e {
         CheckpointError::Format(m) => CheckpointError::Format(format!("{}: {m}", path.display())),
         other => other,

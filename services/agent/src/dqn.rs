@@ -6,6 +6,8 @@ use crate::model::{NetworkConfig, ValueNet};
 use crate::replay::TransitionBatch;
 use candle_core::{DType, Device, Result, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW, VarBuilder, VarMap};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// The TD loss.
@@ -94,10 +96,34 @@ pub struct Network {
 }
 
 impl Network {
-    /// Fresh, randomly initialised weights (candle's default Kaiming-uniform, as PyTorch).
-    pub fn new(cfg: &NetworkConfig, device: &Device) -> Result<Self> {
+    /// Fresh weights drawn from `seed`, as PyTorch initialises `nn.Linear` (weights and biases
+    /// uniform in ±1/√fan_in). candle's CPU generator cannot be seeded, so we draw them ourselves:
+    /// the same seed gives the same network.
+    pub fn new(cfg: &NetworkConfig, device: &Device, seed: u64) -> Result<Self> {
         let vars = VarMap::new();
         let net = ValueNet::new(cfg, VarBuilder::from_varmap(&vars, DType::F32, device))?;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut named: Vec<(String, Vec<usize>)> = {
+            let data = vars.data().lock().map_err(|_| candle_core::Error::Msg("poisoned weights lock".into()))?;
+            data.iter().map(|(k, v)| (k.clone(), v.dims().to_vec())).collect()
+        };
+        // A fixed order, so the draw does not depend on hash-map iteration.
+        named.sort();
+        let mut values = Vec::with_capacity(named.len());
+        for (name, dims) in &named {
+            // Weights are [out, in]; a bias [out] shares its layer's fan-in.
+            let fan_in = if dims.len() == 2 {
+                dims[1]
+            } else {
+                let weight = name.trim_end_matches("bias").to_string() + "weight";
+                named.iter().find(|(n, _)| *n == weight).map_or(1, |(_, d)| d[1])
+            };
+            let bound = 1.0 / (fan_in.max(1) as f32).sqrt();
+            let count: usize = dims.iter().product();
+            let data: Vec<f32> = (0..count).map(|_| rng.random_range(-bound..bound)).collect();
+            values.push((name.clone(), Tensor::from_vec(data, dims.as_slice(), device)?));
+        }
+        vars.clone().set(values.iter().map(|(k, t)| (k, t)))?;
         Ok(Self { vars, net })
     }
 
@@ -122,9 +148,9 @@ pub struct Learner {
 
 impl Learner {
     /// A learner with fresh weights; the target starts equal to the online network.
-    pub fn new(net: &NetworkConfig, cfg: DqnConfig, device: &Device) -> Result<Self> {
-        let online = Network::new(net, device)?;
-        let mut target = Network::new(net, device)?;
+    pub fn new(net: &NetworkConfig, cfg: DqnConfig, device: &Device, seed: u64) -> Result<Self> {
+        let online = Network::new(net, device, seed)?;
+        let mut target = Network::new(net, device, seed)?;
         target.copy_from(&online)?;
         let params = ParamsAdamW { lr: cfg.learning_rate, weight_decay: 0.0, ..Default::default() };
         let opt = AdamW::new(online.vars.all_vars(), params)?;

@@ -293,9 +293,8 @@ pub fn train(
     let t = &cfg.train;
     let n = env_cfg.observed_humans;
     // Weight initialisation follows the run's seed.
-    device.set_seed(t.seed)?;
-    let mut learner = Learner::new(&cfg.network, cfg.dqn, &device)?;
-    let mut acting = Network::new(&cfg.network, &device)?;
+    let mut learner = Learner::new(&cfg.network, cfg.dqn, &device, t.seed)?;
+    let mut acting = Network::new(&cfg.network, &device, t.seed)?;
     acting.copy_from(&learner.online)?;
     let mut policy = ValuePolicy::new(policy_name, acting, cfg.actions.clone(), n, cfg.dqn.reward_scale);
     let mut replay = ReplayMemory::new(cfg.dqn.replay_capacity, n);
