@@ -23,25 +23,36 @@ impl Config {
         match path {
             None => Self::parse(DEFAULT_TOML, "built-in configs/default.toml"),
             Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("cannot read config file {}", p.display()))?;
+                let text =
+                    std::fs::read_to_string(p).with_context(|| format!("cannot read config file {}", p.display()))?;
                 Self::parse(&text, &p.display().to_string())
             }
         }
     }
 
     fn parse(text: &str, source: &str) -> Result<Self> {
-        let cfg: Self = toml::from_str(text)
-            .map_err(|e| anyhow::anyhow!("{source}: {}", e.to_string().trim_end()))?;
+        let cfg: Self = toml::from_str(text).map_err(|e| anyhow::anyhow!("{source}: {}", e.to_string().trim_end()))?;
         cfg.validate().with_context(|| format!("{source}: invalid configuration"))?;
         Ok(cfg)
     }
 
     fn validate(&self) -> Result<()> {
         let e = &self.env;
-        anyhow::ensure!(e.observed_humans >= 1 && e.observed_humans <= 64, "`env.observed_humans` must be in 1..=64, got {}", e.observed_humans);
-        anyhow::ensure!(e.lookahead.is_finite() && e.lookahead > 0.0, "`env.lookahead` must be > 0 m, got {}", e.lookahead);
-        anyhow::ensure!(e.max_rotation.is_finite() && e.max_rotation > 0.0, "`env.max_rotation` must be > 0 rad, got {}", e.max_rotation);
+        anyhow::ensure!(
+            e.observed_humans >= 1 && e.observed_humans <= 64,
+            "`env.observed_humans` must be in 1..=64, got {}",
+            e.observed_humans
+        );
+        anyhow::ensure!(
+            e.lookahead.is_finite() && e.lookahead > 0.0,
+            "`env.lookahead` must be > 0 m, got {}",
+            e.lookahead
+        );
+        anyhow::ensure!(
+            e.max_rotation.is_finite() && e.max_rotation > 0.0,
+            "`env.max_rotation` must be > 0 rad, got {}",
+            e.max_rotation
+        );
         anyhow::ensure!(e.gamma > 0.0 && e.gamma <= 1.0, "`env.gamma` must be in (0, 1], got {}", e.gamma);
         let r = &e.reward;
         for (key, v) in [

@@ -75,7 +75,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         .filter_map(|r| {
             let label = match r.outcome {
                 Outcome::Success => format!("seed {}: success {:.1} s", r.seed, r.nav_time_s.unwrap_or(0.0)),
-                o => format!("seed {}: {}", r.seed, serde_json::to_value(o).ok()?.as_str()?.to_string()),
+                o => format!("seed {}: {}", r.seed, serde_json::to_value(o).ok()?.as_str()?),
             };
             r.trajectory.as_ref().map(|t| (label, t))
         })

@@ -48,7 +48,10 @@ impl ActionConfig {
             return Err(format!("`actions.directions` must be in 1..=360, got {}", self.directions));
         }
         if self.turns % 2 == 0 || self.turns > 181 {
-            return Err(format!("`actions.turns` must be odd and at most 181 (so straight is one), got {}", self.turns));
+            return Err(format!(
+                "`actions.turns` must be odd and at most 181 (so straight is one), got {}",
+                self.turns
+            ));
         }
         if !(self.max_turn.is_finite() && self.max_turn > 0.0 && self.max_turn <= std::f64::consts::PI) {
             return Err(format!("`actions.max_turn` must be in (0, π], got {}", self.max_turn));
@@ -79,9 +82,8 @@ impl ActionSet {
     /// The action set for `kinematics` (index 0 is always "stop").
     pub fn new(kinematics: Kinematics, cfg: &ActionConfig) -> Self {
         let e = std::f64::consts::E;
-        let speeds: Vec<f64> = (0..cfg.speeds)
-            .map(|i| (((i + 1) as f64 / cfg.speeds as f64).exp() - 1.0) / (e - 1.0))
-            .collect();
+        let speeds: Vec<f64> =
+            (0..cfg.speeds).map(|i| (((i + 1) as f64 / cfg.speeds as f64).exp() - 1.0) / (e - 1.0)).collect();
         let mut specs = vec![ActionSpec { speed_fraction: 0.0, angle: 0.0 }];
         match kinematics {
             Kinematics::Holonomic => {
@@ -167,7 +169,8 @@ mod tests {
         assert_eq!(set.len(), 1 + 5 * 15 + 4);
         let straight = (0..set.len()).filter(|&i| set.spec(i).angle == 0.0 && set.spec(i).speed_fraction > 0.0).count();
         assert_eq!(straight, 5);
-        let in_place = (0..set.len()).filter(|&i| set.spec(i).speed_fraction == 0.0 && set.spec(i).angle != 0.0).count();
+        let in_place =
+            (0..set.len()).filter(|&i| set.spec(i).speed_fraction == 0.0 && set.spec(i).angle != 0.0).count();
         assert_eq!(in_place, 4);
         assert!((0..set.len()).all(|i| set.spec(i).angle.abs() <= FRAC_PI_4 + 1e-12));
     }

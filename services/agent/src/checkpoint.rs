@@ -93,7 +93,11 @@ pub fn load_bytes(net: &mut Network, bytes: &[u8]) -> Result<(), CheckpointError
         for (name, var) in vars.iter() {
             let t = loaded.get(name).ok_or_else(|| CheckpointError::Missing(name.clone()))?;
             if t.dims() != var.dims() {
-                return Err(CheckpointError::Shape { name: name.clone(), expected: var.dims().to_vec(), found: t.dims().to_vec() });
+                return Err(CheckpointError::Shape {
+                    name: name.clone(),
+                    expected: var.dims().to_vec(),
+                    found: t.dims().to_vec(),
+                });
             }
             let t = t.to_dtype(candle_core::DType::F32)?;
             let all_finite = t.flatten_all()?.to_vec1::<f32>()?.iter().all(|x| x.is_finite());
@@ -131,7 +135,8 @@ fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
 /// Reads a checkpoint's record.
 pub fn load_record(path: &Path) -> Result<CheckpointRecord, CheckpointError> {
     let rpath = record_path(path);
-    let text = std::fs::read_to_string(&rpath).map_err(|source| CheckpointError::Read { path: rpath.clone(), source })?;
+    let text =
+        std::fs::read_to_string(&rpath).map_err(|source| CheckpointError::Read { path: rpath.clone(), source })?;
     serde_json::from_str(&text).map_err(|e| CheckpointError::Record { path: rpath, message: e.to_string() })
 }
 

@@ -4,13 +4,13 @@
 //! batched one-step lookahead (Eq. 5), the paper's "Double DQN" on a state-value function (TD(0)
 //! with a target network), the replay memory, checkpoints, and a single-process training loop.
 
-pub mod features;
-pub mod model;
 pub mod actions;
 pub mod checkpoint;
 pub mod dqn;
+pub mod features;
 pub mod lookahead;
+pub mod model;
 pub mod policy;
-pub mod replay;
 pub mod procedural;
+pub mod replay;
 pub mod train;

@@ -91,14 +91,8 @@ impl Lookahead {
             // J' in the frame of the new pose, x toward the (current) local goal.
             let (frame, _) = Frame::toward(m.pos, obs.local_goal, m.heading);
             let v = frame.rotate(m.vel);
-            let robot_features = [
-                d_g as f32,
-                events.theta_gl as f32,
-                v.x as f32,
-                v.y as f32,
-                obs.radius as f32,
-                obs.v_pref as f32,
-            ];
+            let robot_features =
+                [d_g as f32, events.theta_gl as f32, v.x as f32, v.y as f32, obs.radius as f32, obs.v_pref as f32];
             self.rows.clear();
             self.order.clear();
             for (k, p) in self.next_humans.iter().enumerate() {

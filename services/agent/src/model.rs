@@ -34,7 +34,9 @@ impl Default for NetworkConfig {
 impl NetworkConfig {
     /// Checks that every MLP has at least one layer and no zero width.
     pub fn validate(&self) -> std::result::Result<(), String> {
-        for (name, w) in [("embed", &self.embed), ("feature", &self.feature), ("attention", &self.attention), ("head", &self.head)] {
+        for (name, w) in
+            [("embed", &self.embed), ("feature", &self.feature), ("attention", &self.attention), ("head", &self.head)]
+        {
             if w.is_empty() && name != "attention" && name != "head" {
                 return Err(format!("`network.{name}` needs at least one layer"));
             }

@@ -31,10 +31,8 @@ pub struct ValuePolicy {
 impl ValuePolicy {
     /// A policy named `name` over `network`, with `slots` observed pedestrians.
     pub fn new(name: &str, network: Network, actions: ActionConfig, slots: usize, reward_scale: f64) -> Self {
-        let sets = vec![
-            ActionSet::new(Kinematics::Unicycle, &actions),
-            ActionSet::new(Kinematics::Holonomic, &actions),
-        ];
+        let sets =
+            vec![ActionSet::new(Kinematics::Unicycle, &actions), ActionSet::new(Kinematics::Holonomic, &actions)];
         Self {
             name: name.to_string(),
             network,

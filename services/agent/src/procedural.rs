@@ -105,7 +105,11 @@ fn obstacles(rng: &mut impl Rng, start: [f64; 2], goal: [f64; 2]) -> Vec<Obstacl
         0 => {
             let len = rng.random_range(1.5..4.0);
             let off = rng.random_range(-1.0..1.0);
-            vec![ObstacleSpec::Segment { from: at([off - len / 2.0, 0.0], across), to: at([off + len / 2.0, 0.0], across), thickness }]
+            vec![ObstacleSpec::Segment {
+                from: at([off - len / 2.0, 0.0], across),
+                to: at([off + len / 2.0, 0.0], across),
+                thickness,
+            }]
         }
         // A wall with a door.
         1 => {
@@ -113,8 +117,16 @@ fn obstacles(rng: &mut impl Rng, start: [f64; 2], goal: [f64; 2]) -> Vec<Obstacl
             let off = rng.random_range(-1.5..1.5);
             let reach = 5.0;
             vec![
-                ObstacleSpec::Segment { from: at([-reach, 0.0], across), to: at([off - door / 2.0, 0.0], across), thickness },
-                ObstacleSpec::Segment { from: at([off + door / 2.0, 0.0], across), to: at([reach, 0.0], across), thickness },
+                ObstacleSpec::Segment {
+                    from: at([-reach, 0.0], across),
+                    to: at([off - door / 2.0, 0.0], across),
+                    thickness,
+                },
+                ObstacleSpec::Segment {
+                    from: at([off + door / 2.0, 0.0], across),
+                    to: at([reach, 0.0], across),
+                    thickness,
+                },
             ]
         }
         // A corridor along the way.
@@ -122,8 +134,16 @@ fn obstacles(rng: &mut impl Rng, start: [f64; 2], goal: [f64; 2]) -> Vec<Obstacl
             let width = rng.random_range(1.4..3.0);
             let len = rng.random_range(2.0..5.0);
             vec![
-                ObstacleSpec::Segment { from: at([-len / 2.0, width / 2.0], along), to: at([len / 2.0, width / 2.0], along), thickness },
-                ObstacleSpec::Segment { from: at([-len / 2.0, -width / 2.0], along), to: at([len / 2.0, -width / 2.0], along), thickness },
+                ObstacleSpec::Segment {
+                    from: at([-len / 2.0, width / 2.0], along),
+                    to: at([len / 2.0, width / 2.0], along),
+                    thickness,
+                },
+                ObstacleSpec::Segment {
+                    from: at([-len / 2.0, -width / 2.0], along),
+                    to: at([len / 2.0, -width / 2.0], along),
+                    thickness,
+                },
             ]
         }
         // An L-shaped block.
@@ -131,7 +151,9 @@ fn obstacles(rng: &mut impl Rng, start: [f64; 2], goal: [f64; 2]) -> Vec<Obstacl
             let (a, b, t) = (rng.random_range(1.5..3.0), rng.random_range(1.0..2.5), rng.random_range(0.3..0.7));
             let angle = rng.random_range(0.0..TAU);
             let pts = [[0.0, 0.0], [a, 0.0], [a, t], [t, t], [t, b], [0.0, b]];
-            vec![ObstacleSpec::Polygon { points: pts.iter().map(|&p| at([p[0] - a / 2.0, p[1] - b / 2.0], angle)).collect() }]
+            vec![ObstacleSpec::Polygon {
+                points: pts.iter().map(|&p| at([p[0] - a / 2.0, p[1] - b / 2.0], angle)).collect(),
+            }]
         }
     }
 }
@@ -168,7 +190,8 @@ fn try_sample(cfg: &ProceduralConfig, rng: &mut impl Rng) -> Result<Scenario, St
     let model = if rng.random_bool(cfg.orca_share) { CrowdModelKind::Orca } else { CrowdModelKind::Sfm };
     let mut humans = Vec::new();
     let generator = if circle || rng.random_bool(0.3) {
-        let kind = if circle || rng.random_bool(0.6) { GeneratorKind::CircleCrossing } else { GeneratorKind::SquareCrossing };
+        let kind =
+            if circle || rng.random_bool(0.6) { GeneratorKind::CircleCrossing } else { GeneratorKind::SquareCrossing };
         Some(GeneratorSpec {
             kind,
             count,
@@ -215,7 +238,13 @@ fn try_sample(cfg: &ProceduralConfig, rng: &mut impl Rng) -> Result<Scenario, St
     if !clear(start, 0.3) || !clear(goal, 0.3) {
         return Err("start or goal on an obstacle".into());
     }
-    if scenario.spec.crowd.humans.iter().any(|h| !clear(h.start, h.radius) || h.goal.is_some_and(|g| !clear(g, h.radius))) {
+    if scenario
+        .spec
+        .crowd
+        .humans
+        .iter()
+        .any(|h| !clear(h.start, h.radius) || h.goal.is_some_and(|g| !clear(g, h.radius)))
+    {
         return Err("pedestrian on an obstacle".into());
     }
     Ok(scenario)

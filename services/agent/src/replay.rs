@@ -46,7 +46,12 @@ pub struct TransitionBatch {
 impl TransitionBatch {
     /// An empty batch for states of `slots` pedestrians.
     pub fn new(slots: usize) -> Self {
-        Self { states: StateBatch::new(slots), next_states: StateBatch::new(slots), rewards: Vec::new(), discounts: Vec::new() }
+        Self {
+            states: StateBatch::new(slots),
+            next_states: StateBatch::new(slots),
+            rewards: Vec::new(),
+            discounts: Vec::new(),
+        }
     }
 
     /// Empties the batch, keeping its memory.
@@ -183,7 +188,15 @@ mod tests {
 
     fn transition(tag: f32, humans: usize) -> Transition {
         let state = JointState { robot: [tag; 6], humans: vec![[tag; 5]; humans] };
-        Transition { state: state.clone(), action: 0, reward: tag, next_state: state, terminated: false, truncated: false, dt: 0.25 }
+        Transition {
+            state: state.clone(),
+            action: 0,
+            reward: tag,
+            next_state: state,
+            terminated: false,
+            truncated: false,
+            dt: 0.25,
+        }
     }
 
     #[test]

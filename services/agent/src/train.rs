@@ -118,7 +118,11 @@ impl AgentConfig {
         if !(t.updates_per_step.is_finite() && t.updates_per_step >= 0.0 && t.updates_per_step <= 64.0) {
             return Err(format!("`train.updates_per_step` must be in [0, 64], got {}", t.updates_per_step));
         }
-        if !(t.epsilon.start >= t.epsilon.min && t.epsilon.min >= 0.0 && t.epsilon.start <= 1.0 && t.epsilon.decay >= 0.0) {
+        if !(t.epsilon.start >= t.epsilon.min
+            && t.epsilon.min >= 0.0
+            && t.epsilon.start <= 1.0
+            && t.epsilon.decay >= 0.0)
+        {
             return Err("`train.epsilon` needs 0 ≤ min ≤ start ≤ 1 and decay ≥ 0".into());
         }
         if t.log_every == 0 {
@@ -304,9 +308,11 @@ pub fn train(
     let fixed = t.scenario.as_deref().map(Scenario::load).transpose().map_err(EnvError::from)?;
     let mut fixed_env = fixed.map(|s| Env::new(s, *env_cfg)).transpose()?;
     let mut validation = ValidationSet::new(cfg, env_cfg)?;
-    std::fs::create_dir_all(out_dir).map_err(|e| TrainError::Log { path: out_dir.to_path_buf(), message: e.to_string() })?;
+    std::fs::create_dir_all(out_dir)
+        .map_err(|e| TrainError::Log { path: out_dir.to_path_buf(), message: e.to_string() })?;
     let log_path = out_dir.join("train_log.csv");
-    let mut log = csv::Writer::from_path(&log_path).map_err(|e| TrainError::Log { path: log_path.clone(), message: e.to_string() })?;
+    let mut log = csv::Writer::from_path(&log_path)
+        .map_err(|e| TrainError::Log { path: log_path.clone(), message: e.to_string() })?;
     let mut window = EpisodeWindow::new(100);
     let (mut js, mut js_next) = (JointState::default(), JointState::default());
     let (mut env_steps, mut update_credit, mut loss_avg) = (0u64, 0.0f64, 0.0f64);
@@ -406,7 +412,11 @@ pub fn train(
             let v = validation.run(&mut policy)?;
             if best.as_ref().is_none_or(|(b, _)| v.score() > b.score()) {
                 let path = out_dir.join("best.safetensors");
-                checkpoint::save(&path, &policy.network, &record(&learner, episodes, env_steps, serde_json::json!({ "validation": v })))?;
+                checkpoint::save(
+                    &path,
+                    &policy.network,
+                    &record(&learner, episodes, env_steps, serde_json::json!({ "validation": v })),
+                )?;
                 best = Some((v, path));
             }
         }

@@ -25,12 +25,8 @@ fn state(humans: &[[f32; 5]]) -> JointState {
     JointState { robot: [6.0, 0.2, 0.5, 0.1, 0.3, 1.0], humans: humans.to_vec() }
 }
 
-const PEOPLE: [[f32; 5]; 4] = [
-    [1.0, 0.5, -0.5, 0.0, 0.6],
-    [2.5, -1.0, 0.0, 0.8, 0.6],
-    [-1.5, 2.0, 0.3, -0.3, 0.55],
-    [0.4, -0.6, 1.0, 1.0, 0.65],
-];
+const PEOPLE: [[f32; 5]; 4] =
+    [[1.0, 0.5, -0.5, 0.0, 0.6], [2.5, -1.0, 0.0, 0.8, 0.6], [-1.5, 2.0, 0.3, -0.3, 0.55], [0.4, -0.6, 1.0, 1.0, 0.65]];
 
 #[test]
 fn value_is_independent_of_pedestrian_order_and_padding() {
@@ -88,9 +84,8 @@ fn lookahead_picks_the_best_scoring_action() {
     la.expand(env.observation(), env.world(), &set);
     assert_eq!(la.batch.len(), set.len());
     // A person stands 0.75 m ahead (0.15 m gap): full speed straight on collides within the step.
-    let straight_fast = (0..set.len())
-        .find(|&i| set.spec(i).angle == 0.0 && (set.spec(i).speed_fraction - 1.0).abs() < 1e-12)
-        .unwrap();
+    let straight_fast =
+        (0..set.len()).find(|&i| set.spec(i).angle == 0.0 && (set.spec(i).speed_fraction - 1.0).abs() < 1e-12).unwrap();
     assert_eq!(la.outcomes()[straight_fast], Outcome::Collision);
     assert_eq!(la.rewards()[straight_fast], -400.0);
     // With V ≡ 0 the choice is the best reward; a large V on one safe action wins instead.

@@ -15,8 +15,7 @@ use socialstar_sim::Vec2;
 
 use crate::error::ReportError;
 use crate::geom::{
-    clip_polygon, clip_polyline, clip_segment, moving_average, nice_step, padded_range, tick_count,
-    Rect, P,
+    clip_polygon, clip_polyline, clip_segment, moving_average, nice_step, padded_range, tick_count, Rect, P,
 };
 use crate::style::*;
 
@@ -42,20 +41,13 @@ type Chart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<RangedCoordf64
 // ---------------------------------------------------------------------------------------------
 
 /// Draws into an SVG string with `draw`, then writes it to `path` (creating its directory).
-fn render(
-    path: &Path,
-    size: (u32, u32),
-    draw: impl FnOnce(&Area<'_>) -> Drawn,
-) -> Result<(), ReportError> {
+fn render(path: &Path, size: (u32, u32), draw: impl FnOnce(&Area<'_>) -> Drawn) -> Result<(), ReportError> {
     let mut buf = String::new();
     {
         let root = SVGBackend::with_string(&mut buf, size).into_drawing_area();
         draw(&root)
             .and_then(|()| root.present().map_err(Into::into))
-            .map_err(|e| ReportError::Draw {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })?;
+            .map_err(|e| ReportError::Draw { path: path.to_path_buf(), message: e.to_string() })?;
     }
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| ReportError::CreateDir {
@@ -64,10 +56,7 @@ fn render(
             source,
         })?;
     }
-    std::fs::write(path, buf).map_err(|source| ReportError::Write {
-        path: path.to_path_buf(),
-        source,
-    })
+    std::fs::write(path, buf).map_err(|source| ReportError::Write { path: path.to_path_buf(), source })
 }
 
 fn pt(v: Vec2) -> P {
@@ -115,10 +104,7 @@ fn build_chart<'a, 'b>(area: &'a Area<'b>, x: (f64, f64), y: (f64, f64)) -> Draw
 
 /// The chart area size for a plot of `plot` px.
 fn chart_size(plot: (u32, u32)) -> (u32, u32) {
-    (
-        plot.0 + 2 * MARGIN + MARGIN_RIGHT - MARGIN + Y_LABEL_AREA,
-        plot.1 + 2 * MARGIN + X_LABEL_AREA,
-    )
+    (plot.0 + 2 * MARGIN + MARGIN_RIGHT - MARGIN + Y_LABEL_AREA, plot.1 + 2 * MARGIN + X_LABEL_AREA)
 }
 
 /// Splits the figure into the chart area (exactly `chart` px) and the legend area on its right.
@@ -133,12 +119,7 @@ fn figure_size(chart: (u32, u32), legend: (u32, u32)) -> (u32, u32) {
     (chart.0 + legend.0 + 12, TITLE_H + chart.1.max(legend.1 + 8))
 }
 
-fn draw_mesh(
-    chart: &mut Chart<'_, '_>,
-    x_desc: &str,
-    y_desc: &str,
-    ticks: ((usize, f64), (usize, f64)),
-) -> Drawn {
+fn draw_mesh(chart: &mut Chart<'_, '_>, x_desc: &str, y_desc: &str, ticks: ((usize, f64), (usize, f64))) -> Drawn {
     let ((nx, sx), (ny, sy)) = ticks;
     let fx = move |v: &f64| tick_label(*v, sx);
     let fy = move |v: &f64| tick_label(*v, sy);
@@ -151,10 +132,7 @@ fn draw_mesh(
         .light_line_style(GRID_LIGHT.stroke_width(1))
         .axis_style(MUTED.stroke_width(1))
         .max_light_lines(1);
-    mesh.x_labels(nx)
-        .y_labels(ny)
-        .x_label_formatter(&fx)
-        .y_label_formatter(&fy);
+    mesh.x_labels(nx).y_labels(ny).x_label_formatter(&fx).y_label_formatter(&fy);
     mesh.draw()?;
     Ok(())
 }
@@ -220,41 +198,23 @@ fn same_path(a: &[Vec2], b: &[Vec2]) -> bool {
 fn same_pedestrians(a: &[Frame], b: &[Frame]) -> bool {
     b.len() <= a.len()
         && a.iter().zip(b).all(|(f, g)| {
-            f.humans.len() == g.humans.len()
-                && f.humans
-                    .iter()
-                    .zip(&g.humans)
-                    .all(|(p, q)| (p - q).norm() < 1e-6)
+            f.humans.len() == g.humans.len() && f.humans.iter().zip(&g.humans).all(|(p, q)| (p - q).norm() < 1e-6)
         })
 }
 
 /// The time-mark interval (s) for episodes of `duration` s: at least 1 s and `min_interval`
 /// (so that the robot discs do not pile up), at most ~12 marks.
 fn mark_interval(duration: f64, min_interval: f64) -> f64 {
-    const STEPS: [f64; 11] = [
-        1.0, 2.0, 3.0, 5.0, 10.0, 15.0, 20.0, 30.0, 60.0, 120.0, 300.0,
-    ];
-    let min_interval = if min_interval.is_finite() {
-        min_interval
-    } else {
-        0.0
-    };
-    STEPS
-        .into_iter()
-        .find(|&s| s >= min_interval && duration / s <= 12.0)
-        .unwrap_or(600.0)
+    const STEPS: [f64; 11] = [1.0, 2.0, 3.0, 5.0, 10.0, 15.0, 20.0, 30.0, 60.0, 120.0, 300.0];
+    let min_interval = if min_interval.is_finite() { min_interval } else { 0.0 };
+    STEPS.into_iter().find(|&s| s >= min_interval && duration / s <= 12.0).unwrap_or(600.0)
 }
 
 /// The time (s) the robot needs, on average over `runs`, to move `2.4` radii.
 fn disc_spacing_time(runs: &[(String, &Trajectory)]) -> f64 {
     let (mut len, mut dur, mut r) = (0.0, 0.0, 0.0f64);
     for (_, t) in runs {
-        len += t
-            .frames
-            .windows(2)
-            .map(|w| (w[1].robot - w[0].robot).norm())
-            .filter(|d| d.is_finite())
-            .sum::<f64>();
+        len += t.frames.windows(2).map(|w| (w[1].robot - w[0].robot).norm()).filter(|d| d.is_finite()).sum::<f64>();
         if let (Some(a), Some(b)) = (t.frames.first(), t.frames.last()) {
             dur += b.time - a.time;
         }
@@ -279,9 +239,7 @@ fn labelled_marks(frames: &[Frame], marks: &[usize], every: usize, interval: f64
     let mut out: Vec<usize> = marks
         .iter()
         .enumerate()
-        .filter(|&(m, &k)| {
-            m > 0 && m % every == 0 && k != last && t_last - frames[k].time >= 0.6 * interval
-        })
+        .filter(|&(m, &k)| m > 0 && m % every == 0 && k != last && t_last - frames[k].time >= 0.6 * interval)
         .map(|(_, &k)| k)
         .collect();
     out.push(last);
@@ -313,10 +271,7 @@ impl<'s> TrajFigure<'s> {
         let robot = &scenario.spec.robot;
         let (start, goal) = match runs.first() {
             Some((_, t)) => (pt(t.start), pt(t.goal)),
-            None => (
-                (robot.start[0], robot.start[1]),
-                (robot.goal[0], robot.goal[1]),
-            ),
+            None => ((robot.start[0], robot.start[1]), (robot.goal[0], robot.goal[1])),
         };
 
         // What must be seen.
@@ -325,12 +280,7 @@ impl<'s> TrajFigure<'s> {
         for (_, t) in runs {
             content.extend(t.planned_path.iter().copied().map(pt));
             max_r = max_r.max(t.robot_radius);
-            max_r = t
-                .human_radii
-                .iter()
-                .copied()
-                .filter(|r| r.is_finite())
-                .fold(max_r, f64::max);
+            max_r = t.human_radii.iter().copied().filter(|r| r.is_finite()).fold(max_r, f64::max);
             for f in &t.frames {
                 content.push(pt(f.robot));
                 content.push(pt(f.local_goal));
@@ -341,64 +291,28 @@ impl<'s> TrajFigure<'s> {
             content.extend(poly.points().iter().copied().map(pt));
         }
         let map = Rect::from_bounds(scenario.spec.map.bounds);
-        let raw = Rect::around(content.iter().copied()).unwrap_or(Rect {
-            x0: -5.0,
-            x1: 5.0,
-            y0: -5.0,
-            y1: 5.0,
-        });
+        let raw = Rect::around(content.iter().copied()).unwrap_or(Rect { x0: -5.0, x1: 5.0, y0: -5.0, y1: 5.0 });
         let margin = (0.06 * raw.width().max(raw.height())).max(0.5) + max_r.clamp(0.0, 2.0);
         let grown = raw.grow(margin);
-        let view = map
-            .and_then(|m| grown.intersect(&m.grow(0.25)))
-            .unwrap_or(grown)
-            .reshaped(3.0, 2.2);
+        let view = map.and_then(|m| grown.intersect(&m.grow(0.25))).unwrap_or(grown).reshaped(3.0, 2.2);
 
         let scale = TRAJ_PLOT_LONG / view.width().max(view.height());
-        let plot = (
-            (view.width() * scale).round() as u32,
-            (view.height() * scale).round() as u32,
-        );
+        let plot = ((view.width() * scale).round() as u32, (view.height() * scale).round() as u32);
         let chart = chart_size(plot);
 
         let shared_plan = match runs.first() {
-            Some((_, first))
-                if runs
-                    .iter()
-                    .all(|(_, t)| same_path(&first.planned_path, &t.planned_path)) =>
-            {
-                Some(0)
-            }
+            Some((_, first)) if runs.iter().all(|(_, t)| same_path(&first.planned_path, &t.planned_path)) => Some(0),
             _ => None,
         };
 
-        let times = runs
-            .iter()
-            .flat_map(|(_, t)| t.frames.iter().map(|f| f.time))
-            .filter(|t| t.is_finite());
-        let (t_lo, t_hi) = times.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| {
-            (lo.min(t), hi.max(t))
-        });
-        let (t_lo, t_hi) = if t_lo <= t_hi {
-            (t_lo, t_hi)
-        } else {
-            (0.0, 0.0)
-        };
+        let times = runs.iter().flat_map(|(_, t)| t.frames.iter().map(|f| f.time)).filter(|t| t.is_finite());
+        let (t_lo, t_hi) = times.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), t| (lo.min(t), hi.max(t)));
+        let (t_lo, t_hi) = if t_lo <= t_hi { (t_lo, t_hi) } else { (0.0, 0.0) };
         let interval = mark_interval(t_hi - t_lo, disc_spacing_time(runs));
-        let marks: Vec<Vec<usize>> = runs
-            .iter()
-            .map(|(_, t)| mark_indices(&t.frames, interval))
-            .collect();
-        let every = if marks.iter().any(|m| m.len() > 7) {
-            2
-        } else {
-            1
-        };
-        let labelled: Vec<Vec<usize>> = runs
-            .iter()
-            .zip(&marks)
-            .map(|((_, t), m)| labelled_marks(&t.frames, m, every, interval))
-            .collect();
+        let marks: Vec<Vec<usize>> = runs.iter().map(|(_, t)| mark_indices(&t.frames, interval)).collect();
+        let every = if marks.iter().any(|m| m.len() > 7) { 2 } else { 1 };
+        let labelled: Vec<Vec<usize>> =
+            runs.iter().zip(&marks).map(|((_, t), m)| labelled_marks(&t.frames, m, every, interval)).collect();
 
         // Pedestrians: each distinct crowd once, longest first.
         let mut order: Vec<usize> = (0..runs.len()).collect();
@@ -414,11 +328,7 @@ impl<'s> TrajFigure<'s> {
             }
             let mut ped_marks = vec![0];
             ped_marks.extend(labelled[i].iter().copied().filter(|&k| k != 0));
-            peds.push(PedSet {
-                frames: &t.frames,
-                radii: &t.human_radii,
-                marks: ped_marks,
-            });
+            peds.push(PedSet { frames: &t.frames, radii: &t.human_radii, marks: ped_marks });
         }
 
         let tick = nice_step(view.width().max(view.height()), 8);
@@ -453,10 +363,7 @@ impl<'s> TrajFigure<'s> {
     fn legend_entries(&self) -> Vec<LegendEntry> {
         let mut e = Vec::new();
         for (i, (label, _)) in self.runs.iter().enumerate() {
-            e.push(LegendEntry::new(
-                Swatch::Line(run_color(i), 3),
-                label.clone(),
-            ));
+            e.push(LegendEntry::new(Swatch::Line(run_color(i), 3), label.clone()));
         }
         let has_plan = self.runs.iter().any(|(_, t)| t.planned_path.len() >= 2);
         if has_plan {
@@ -468,37 +375,19 @@ impl<'s> TrajFigure<'s> {
         }
         if self.runs.iter().any(|(_, t)| !t.frames.is_empty()) {
             let every = fmt_num(self.interval);
-            e.push(LegendEntry::new(
-                Swatch::Disc(MUTED),
-                format!("robot and heading every {every} s"),
-            ));
-            e.push(LegendEntry::new(
-                Swatch::Cross(MUTED),
-                "local goal at those times",
-            ));
+            e.push(LegendEntry::new(Swatch::Disc(MUTED), format!("robot and heading every {every} s")));
+            e.push(LegendEntry::new(Swatch::Cross(MUTED), "local goal at those times"));
             let every = fmt_num(self.interval * self.every as f64);
-            e.push(LegendEntry::new(
-                Swatch::Label,
-                format!("time (s), every {every} s and at the end"),
-            ));
+            e.push(LegendEntry::new(Swatch::Label, format!("time (s), every {every} s and at the end")));
         }
         if !self.peds.is_empty() {
             e.push(LegendEntry::new(Swatch::Ramp, "pedestrian path"));
             let every = fmt_num(self.interval * self.every as f64);
-            e.push(LegendEntry::new(
-                Swatch::Ring(time_color(0.6)),
-                format!("pedestrian every {every} s"),
-            ));
-            e.push(LegendEntry::new(
-                Swatch::Dot(time_color(0.0), time_color(1.0)),
-                "pedestrian start (number)",
-            ));
+            e.push(LegendEntry::new(Swatch::Ring(time_color(0.6)), format!("pedestrian every {every} s")));
+            e.push(LegendEntry::new(Swatch::Dot(time_color(0.0), time_color(1.0)), "pedestrian start (number)"));
         }
         if !self.scenario.obstacles.is_empty() {
-            e.push(LegendEntry::new(
-                Swatch::Square(OBSTACLE_FILL, OBSTACLE_EDGE),
-                "obstacle",
-            ));
+            e.push(LegendEntry::new(Swatch::Square(OBSTACLE_FILL, OBSTACLE_EDGE), "obstacle"));
         }
         e.push(LegendEntry::new(Swatch::Start, "start"));
         e.push(LegendEntry::new(Swatch::Goal, "goal"));
@@ -517,10 +406,7 @@ impl<'s> TrajFigure<'s> {
 
         // Outside the map: light grey.
         if let Some(m) = self.map {
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(v.x0, v.y0), (v.x1, v.y1)],
-                OUTSIDE_MAP.filled(),
-            )))?;
+            chart.draw_series(std::iter::once(Rectangle::new([(v.x0, v.y0), (v.x1, v.y1)], OUTSIDE_MAP.filled())))?;
             if let Some(inside) = m.intersect(&v) {
                 chart.draw_series(std::iter::once(Rectangle::new(
                     [(inside.x0, inside.y0), (inside.x1, inside.y1)],
@@ -528,24 +414,12 @@ impl<'s> TrajFigure<'s> {
                 )))?;
             }
         }
-        let ticks = (
-            (tick_count(v.x0, v.x1, self.tick), self.tick),
-            (tick_count(v.y0, v.y1, self.tick), self.tick),
-        );
+        let ticks = ((tick_count(v.x0, v.x1, self.tick), self.tick), (tick_count(v.y0, v.y1, self.tick), self.tick));
         draw_mesh(&mut chart, "x (m)", "y (m)", ticks)?;
         if let Some(m) = self.map {
-            let border = [
-                (m.x0, m.y0),
-                (m.x1, m.y0),
-                (m.x1, m.y1),
-                (m.x0, m.y1),
-                (m.x0, m.y0),
-            ];
+            let border = [(m.x0, m.y0), (m.x1, m.y0), (m.x1, m.y1), (m.x0, m.y1), (m.x0, m.y0)];
             for part in clip_polyline(&border, &v) {
-                chart.draw_series(std::iter::once(PathElement::new(
-                    part,
-                    MUTED.stroke_width(1),
-                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(part, MUTED.stroke_width(1))))?;
             }
         }
 
@@ -572,14 +446,8 @@ impl<'s> TrajFigure<'s> {
             }
             let mut closed = clipped.clone();
             closed.push(clipped[0]);
-            chart.draw_series(std::iter::once(Polygon::new(
-                clipped,
-                OBSTACLE_FILL.filled(),
-            )))?;
-            chart.draw_series(std::iter::once(PathElement::new(
-                closed,
-                OBSTACLE_EDGE.stroke_width(1),
-            )))?;
+            chart.draw_series(std::iter::once(Polygon::new(clipped, OBSTACLE_FILL.filled())))?;
+            chart.draw_series(std::iter::once(PathElement::new(closed, OBSTACLE_EDGE.stroke_width(1))))?;
         }
         Ok(())
     }
@@ -587,22 +455,12 @@ impl<'s> TrajFigure<'s> {
     fn draw_plans(&self, chart: &mut Chart<'_, '_>) -> Drawn {
         let plans: Vec<(RGBColor, &Trajectory)> = match self.shared_plan {
             Some(i) => vec![(PLAN, self.runs[i].1)],
-            None => self
-                .runs
-                .iter()
-                .enumerate()
-                .map(|(i, (_, t))| (run_color(i), *t))
-                .collect(),
+            None => self.runs.iter().enumerate().map(|(i, (_, t))| (run_color(i), *t)).collect(),
         };
         for (color, t) in plans {
             let pts: Vec<P> = t.planned_path.iter().copied().map(pt).collect();
             for part in clip_polyline(&pts, &self.view) {
-                chart.draw_series(std::iter::once(DashedPathElement::new(
-                    part,
-                    7,
-                    5,
-                    color.stroke_width(2),
-                )))?;
+                chart.draw_series(std::iter::once(DashedPathElement::new(part, 7, 5, color.stroke_width(2))))?;
             }
         }
         Ok(())
@@ -632,10 +490,7 @@ impl<'s> TrajFigure<'s> {
                         continue;
                     };
                     if let Some((a, b)) = clip_segment(pt(*a), pt(*b), &self.view) {
-                        chart.draw_series(std::iter::once(PathElement::new(
-                            vec![a, b],
-                            c.stroke_width(2),
-                        )))?;
+                        chart.draw_series(std::iter::once(PathElement::new(vec![a, b], c.stroke_width(2))))?;
                     }
                 }
             }
@@ -644,19 +499,10 @@ impl<'s> TrajFigure<'s> {
                 let f = &set.frames[i];
                 let c = time_color(self.time_frac(f.time));
                 for (j, h) in f.humans.iter().enumerate() {
-                    let r = set
-                        .radii
-                        .get(j)
-                        .copied()
-                        .filter(|r| r.is_finite() && *r > 0.0)
-                        .unwrap_or(0.3);
+                    let r = set.radii.get(j).copied().filter(|r| r.is_finite() && *r > 0.0).unwrap_or(0.3);
                     let p = pt(*h);
                     if finite(p) && self.view.contains(p) {
-                        chart.draw_series(std::iter::once(Circle::new(
-                            p,
-                            self.px(r),
-                            c.mix(0.85).stroke_width(1),
-                        )))?;
+                        chart.draw_series(std::iter::once(Circle::new(p, self.px(r), c.mix(0.85).stroke_width(1))))?;
                     }
                 }
             }
@@ -683,11 +529,7 @@ impl<'s> TrajFigure<'s> {
         for (i, (_, t)) in self.runs.iter().enumerate() {
             let color = run_color(i);
             let marks = &self.marks[i];
-            let r = if t.robot_radius.is_finite() && t.robot_radius > 0.0 {
-                t.robot_radius
-            } else {
-                0.3
-            };
+            let r = if t.robot_radius.is_finite() && t.robot_radius > 0.0 { t.robot_radius } else { 0.3 };
             // Local goals at the marks.
             for &k in marks {
                 let g = pt(t.frames[k].local_goal);
@@ -704,31 +546,17 @@ impl<'s> TrajFigure<'s> {
                     continue;
                 }
                 let w = if k == last { 2 } else { 1 };
-                chart.draw_series(std::iter::once(Circle::new(
-                    p,
-                    self.px(r),
-                    color.mix(0.16).filled(),
-                )))?;
-                chart.draw_series(std::iter::once(Circle::new(
-                    p,
-                    self.px(r),
-                    color.stroke_width(w),
-                )))?;
+                chart.draw_series(std::iter::once(Circle::new(p, self.px(r), color.mix(0.16).filled())))?;
+                chart.draw_series(std::iter::once(Circle::new(p, self.px(r), color.stroke_width(w))))?;
                 let tip = (p.0 + r * f.heading.cos(), p.1 + r * f.heading.sin());
                 if let Some((a, b)) = clip_segment(p, tip, &self.view) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![a, b],
-                        color.stroke_width(2),
-                    )))?;
+                    chart.draw_series(std::iter::once(PathElement::new(vec![a, b], color.stroke_width(2))))?;
                 }
             }
             // The path.
             let pts: Vec<P> = t.frames.iter().map(|f| pt(f.robot)).collect();
             for part in clip_polyline(&pts, &self.view) {
-                chart.draw_series(std::iter::once(PathElement::new(
-                    part,
-                    color.stroke_width(3),
-                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(part, color.stroke_width(3))))?;
             }
             // Time labels beside a few discs.
             for &k in &self.labelled[i] {
@@ -740,17 +568,10 @@ impl<'s> TrajFigure<'s> {
                 // Beside the disc, across the direction of travel (alternating sides per run).
                 let side = if i % 2 == 0 { 1.0 } else { -1.0 };
                 let (nx, ny) = (-f.heading.sin() * side, f.heading.cos() * side);
-                let (nx, ny) = if nx.is_finite() && ny.is_finite() {
-                    (nx, ny)
-                } else {
-                    (1.0, 0.0)
-                };
+                let (nx, ny) = if nx.is_finite() && ny.is_finite() { (nx, ny) } else { (1.0, 0.0) };
                 let (px, py) = chart.backend_coord(&p);
                 let off = self.px(r) as f64 + 5.0;
-                let (tx, ty) = (
-                    px + (nx * off).round() as i32,
-                    py - (ny * off).round() as i32,
-                );
+                let (tx, ty) = (px + (nx * off).round() as i32, py - (ny * off).round() as i32);
                 let h = if nx > 0.35 {
                     HPos::Left
                 } else if nx < -0.35 {
@@ -787,16 +608,8 @@ impl<'s> TrajFigure<'s> {
                 draw_star(root, (x, y), 11.0)?;
             }
             // The goal's name above it, the start's below it (unless that leaves the plot).
-            let above = if name == "goal" {
-                y - top > 34
-            } else {
-                bottom - y < 34
-            };
-            let (ty, v) = if above {
-                (y - 14, VPos::Bottom)
-            } else {
-                (y + 14, VPos::Top)
-            };
+            let above = if name == "goal" { y - top > 34 } else { bottom - y < 34 };
+            let (ty, v) = if above { (y - 14, VPos::Bottom) } else { (y + 14, VPos::Top) };
             draw_label(root, name, (x, ty), LEGEND_SIZE, &INK, HPos::Center, v)?;
         }
         Ok(())
@@ -850,12 +663,7 @@ impl LineChart<'_> {
                     c.mix(0.08).filled(),
                 )))?;
             }
-            draw_mesh(
-                &mut chart,
-                self.x_label,
-                self.y_label,
-                (ticks(x.0, x.1, 10), ticks(y.0, y.1, 8)),
-            )?;
+            draw_mesh(&mut chart, self.x_label, self.y_label, (ticks(x.0, x.1, 10), ticks(y.0, y.1, 8)))?;
             if let Some((v, c)) = self.threshold {
                 chart.draw_series(std::iter::once(DashedPathElement::new(
                     vec![(x.0, v), (x.1, v)],
@@ -871,11 +679,7 @@ impl LineChart<'_> {
                     0 => {}
                     1 => {
                         any = true;
-                        chart.draw_series(std::iter::once(Circle::new(
-                            pts[0],
-                            3,
-                            l.color.mix(l.alpha).filled(),
-                        )))?;
+                        chart.draw_series(std::iter::once(Circle::new(pts[0], 3, l.color.mix(l.alpha).filled())))?;
                     }
                     _ => {
                         any = true;
@@ -900,37 +704,16 @@ impl LineChart<'_> {
 /// Writes robot-to-pedestrian edge distance over time to `path` (SVG), as in the paper's Figs. 6
 /// and 8: one line per pedestrian for a single run, or the minimum over pedestrians per run for
 /// several runs, with the discomfort distance ([`DISCOMFORT_DISTANCE`]) dashed.
-pub fn distances_svg(
-    path: &Path,
-    title: &str,
-    runs: &[(String, &Trajectory)],
-) -> Result<(), ReportError> {
+pub fn distances_svg(path: &Path, title: &str, runs: &[(String, &Trajectory)]) -> Result<(), ReportError> {
     let mut lines = Vec::new();
     let mut legend = Vec::new();
     if let [(label, t)] = runs {
-        let n = t
-            .frames
-            .iter()
-            .map(|f| f.distances.len())
-            .max()
-            .unwrap_or(0);
+        let n = t.frames.iter().map(|f| f.distances.len()).max().unwrap_or(0);
         for j in 0..n {
-            let pts = t
-                .frames
-                .iter()
-                .filter_map(|f| f.distances.get(j).map(|d| (f.time, *d)))
-                .collect();
+            let pts = t.frames.iter().filter_map(|f| f.distances.get(j).map(|d| (f.time, *d))).collect();
             let color = series_color(j);
-            lines.push(Line {
-                pts,
-                color,
-                alpha: 1.0,
-                width: 2,
-            });
-            legend.push(LegendEntry::new(
-                Swatch::Line(color, 2),
-                format!("pedestrian {}", j + 1),
-            ));
+            lines.push(Line { pts, color, alpha: 1.0, width: 2 });
+            legend.push(LegendEntry::new(Swatch::Line(color, 2), format!("pedestrian {}", j + 1)));
         }
         if !label.is_empty() {
             legend.insert(0, LegendEntry::note(label.clone()));
@@ -941,22 +724,12 @@ pub fn distances_svg(
                 .frames
                 .iter()
                 .filter_map(|f| {
-                    let d = f
-                        .distances
-                        .iter()
-                        .copied()
-                        .filter(|d| d.is_finite())
-                        .fold(f64::INFINITY, f64::min);
+                    let d = f.distances.iter().copied().filter(|d| d.is_finite()).fold(f64::INFINITY, f64::min);
                     d.is_finite().then_some((f.time, d))
                 })
                 .collect();
             let color = run_color(i);
-            lines.push(Line {
-                pts,
-                color,
-                alpha: 1.0,
-                width: 2,
-            });
+            lines.push(Line { pts, color, alpha: 1.0, width: 2 });
             legend.push(LegendEntry::new(Swatch::Line(color, 2), label.clone()));
         }
         if !runs.is_empty() {
@@ -967,10 +740,7 @@ pub fn distances_svg(
         Swatch::Dashed(DISCOMFORT),
         format!("discomfort distance {} m", fmt_num(DISCOMFORT_DISTANCE)),
     ));
-    legend.push(LegendEntry::new(
-        Swatch::Band(DISCOMFORT),
-        "closer: discomfort (below 0: contact)",
-    ));
+    legend.push(LegendEntry::new(Swatch::Band(DISCOMFORT), "closer: discomfort (below 0: contact)"));
     LineChart {
         x_label: "time (s)",
         y_label: "distance to pedestrians (m)",
@@ -1001,26 +771,11 @@ pub fn curve_svg(
             let window = (pts.len() / 20).clamp(5, 500);
             windows.push(window);
             let smooth = moving_average(&pts, window);
-            lines.push(Line {
-                pts,
-                color,
-                alpha: 0.3,
-                width: 1,
-            });
-            lines.push(Line {
-                pts: smooth,
-                color,
-                alpha: 1.0,
-                width: 3,
-            });
+            lines.push(Line { pts, color, alpha: 0.3, width: 1 });
+            lines.push(Line { pts: smooth, color, alpha: 1.0, width: 3 });
             legend.push(LegendEntry::new(Swatch::RawAndSmooth(color), label.clone()));
         } else {
-            lines.push(Line {
-                pts,
-                color,
-                alpha: 1.0,
-                width: 2,
-            });
+            lines.push(Line { pts, color, alpha: 1.0, width: 2 });
             legend.push(LegendEntry::new(Swatch::Line(color, 2), label.clone()));
         }
     }
@@ -1032,15 +787,7 @@ pub fn curve_svg(
         };
         legend.push(LegendEntry::note(note));
     }
-    LineChart {
-        x_label,
-        y_label,
-        lines,
-        threshold: None,
-        legend,
-        empty_note: "no data",
-    }
-    .write(path, title)
+    LineChart { x_label, y_label, lines, threshold: None, legend, empty_note: "no data" }.write(path, title)
 }
 
 #[cfg(test)]
@@ -1074,12 +821,7 @@ mod tests {
     }
 
     fn empty(t: &Trajectory) -> Trajectory {
-        Trajectory {
-            frames: Vec::new(),
-            planned_path: Vec::new(),
-            human_radii: Vec::new(),
-            ..t.clone()
-        }
+        Trajectory { frames: Vec::new(), planned_path: Vec::new(), human_radii: Vec::new(), ..t.clone() }
     }
 
     fn without_pedestrians(t: &Trajectory) -> Trajectory {
@@ -1096,16 +838,8 @@ mod tests {
     fn read_svg(path: &Path) -> String {
         let s = std::fs::read_to_string(path).unwrap();
         let body = s.trim_start();
-        let body = if body.starts_with("<?xml") {
-            &body[body.find("?>").unwrap() + 2..]
-        } else {
-            body
-        };
-        assert!(
-            body.trim_start().starts_with("<svg"),
-            "{}",
-            &s[..s.len().min(200)]
-        );
+        let body = if body.starts_with("<?xml") { &body[body.find("?>").unwrap() + 2..] } else { body };
+        assert!(body.trim_start().starts_with("<svg"), "{}", &s[..s.len().min(200)]);
         assert!(s.trim_end().ends_with("</svg>"));
         assert!(!s.contains("NaN"), "NaN in {}", path.display());
         s
@@ -1121,15 +855,7 @@ mod tests {
         let runs = vec![("A* follow (success)".to_string(), &t)];
         trajectories_svg(&path, "paper_s4, seed 0", &sc, &runs).unwrap();
         let s = read_svg(&path);
-        for needle in [
-            "A* follow (success)",
-            "\ngoal\n",
-            "\nstart\n",
-            "x (m)",
-            "y (m)",
-            "paper_s4, seed 0",
-            "s\n",
-        ] {
+        for needle in ["A* follow (success)", "\ngoal\n", "\nstart\n", "x (m)", "y (m)", "paper_s4, seed 0", "s\n"] {
             assert!(s.contains(needle), "missing {needle:?}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
@@ -1148,11 +874,7 @@ mod tests {
         let p = dir.join("d.svg");
         distances_svg(&p, "distances", &runs).unwrap();
         let s = read_svg(&p);
-        assert!(
-            s.contains("run one")
-                && s.contains("run two")
-                && s.contains("discomfort distance 0.5 m")
-        );
+        assert!(s.contains("run one") && s.contains("run two") && s.contains("discomfort distance 0.5 m"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
@@ -1202,10 +924,7 @@ mod tests {
         let odd = vec![
             ("empty".to_string(), vec![]),
             ("one".to_string(), vec![(1.0, 1.0)]),
-            (
-                "nan".to_string(),
-                vec![(f64::NAN, 1.0), (2.0, f64::INFINITY)],
-            ),
+            ("nan".to_string(), vec![(f64::NAN, 1.0), (2.0, f64::INFINITY)]),
         ];
         curve_svg(&p, "odd", "x", "y", &odd).unwrap();
         read_svg(&p);
@@ -1216,14 +935,10 @@ mod tests {
     fn curve_figure_smooths_long_series() {
         let dir = temp_dir("curve");
         let p = dir.join("c.svg");
-        let long: Vec<(f64, f64)> = (0..500)
-            .map(|i| (i as f64, (i as f64 / 50.0).sin() + (i % 7) as f64 * 0.1))
-            .collect();
+        let long: Vec<(f64, f64)> =
+            (0..500).map(|i| (i as f64, (i as f64 / 50.0).sin() + (i % 7) as f64 * 0.1)).collect();
         let short: Vec<(f64, f64)> = (0..10).map(|i| (i as f64 * 50.0, 0.5)).collect();
-        let series = vec![
-            ("reward".to_string(), long),
-            ("baseline".to_string(), short),
-        ];
+        let series = vec![("reward".to_string(), long), ("baseline".to_string(), short)];
         curve_svg(&p, "reward", "episode", "return", &series).unwrap();
         let s = read_svg(&p);
         assert!(

@@ -21,18 +21,8 @@ impl Rect {
                 continue;
             }
             r = Some(match r {
-                None => Rect {
-                    x0: x,
-                    x1: x,
-                    y0: y,
-                    y1: y,
-                },
-                Some(r) => Rect {
-                    x0: r.x0.min(x),
-                    x1: r.x1.max(x),
-                    y0: r.y0.min(y),
-                    y1: r.y1.max(y),
-                },
+                None => Rect { x0: x, x1: x, y0: y, y1: y },
+                Some(r) => Rect { x0: r.x0.min(x), x1: r.x1.max(x), y0: r.y0.min(y), y1: r.y1.max(y) },
             });
         }
         r
@@ -40,21 +30,12 @@ impl Rect {
 
     /// From `[[min_x, min_y], [max_x, max_y]]`, `None` unless finite and non-empty.
     pub fn from_bounds(b: [[f64; 2]; 2]) -> Option<Self> {
-        let r = Rect {
-            x0: b[0][0],
-            x1: b[1][0],
-            y0: b[0][1],
-            y1: b[1][1],
-        };
+        let r = Rect { x0: b[0][0], x1: b[1][0], y0: b[0][1], y1: b[1][1] };
         r.is_valid().then_some(r)
     }
 
     pub fn is_valid(&self) -> bool {
-        [self.x0, self.x1, self.y0, self.y1]
-            .iter()
-            .all(|v| v.is_finite())
-            && self.x1 > self.x0
-            && self.y1 > self.y0
+        [self.x0, self.x1, self.y0, self.y1].iter().all(|v| v.is_finite()) && self.x1 > self.x0 && self.y1 > self.y0
     }
 
     pub fn width(&self) -> f64 {
@@ -66,21 +47,11 @@ impl Rect {
     }
 
     pub fn grow(&self, m: f64) -> Self {
-        Rect {
-            x0: self.x0 - m,
-            x1: self.x1 + m,
-            y0: self.y0 - m,
-            y1: self.y1 + m,
-        }
+        Rect { x0: self.x0 - m, x1: self.x1 + m, y0: self.y0 - m, y1: self.y1 + m }
     }
 
     pub fn intersect(&self, o: &Rect) -> Option<Self> {
-        let r = Rect {
-            x0: self.x0.max(o.x0),
-            x1: self.x1.min(o.x1),
-            y0: self.y0.max(o.y0),
-            y1: self.y1.min(o.y1),
-        };
+        let r = Rect { x0: self.x0.max(o.x0), x1: self.x1.min(o.x1), y0: self.y0.max(o.y0), y1: self.y1.min(o.y1) };
         r.is_valid().then_some(r)
     }
 
@@ -96,12 +67,7 @@ impl Rect {
         let mut h = self.height().max(min_span);
         w = w.max(h / max_ratio);
         h = h.max(w / max_ratio);
-        Rect {
-            x0: cx - w / 2.0,
-            x1: cx + w / 2.0,
-            y0: cy - h / 2.0,
-            y1: cy + h / 2.0,
-        }
+        Rect { x0: cx - w / 2.0, x1: cx + w / 2.0, y0: cy - h / 2.0, y1: cy + h / 2.0 }
     }
 }
 
@@ -160,11 +126,7 @@ pub(crate) fn clip_polygon(poly: &[P], r: &Rect) -> Vec<P> {
         (|p, r| p.1 >= r.y0, |a, b, r| at_y(a, b, r.y0)),
         (|p, r| p.1 <= r.y1, |a, b, r| at_y(a, b, r.y1)),
     ];
-    let mut out: Vec<P> = poly
-        .iter()
-        .copied()
-        .filter(|p| p.0.is_finite() && p.1.is_finite())
-        .collect();
+    let mut out: Vec<P> = poly.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
     for (inside, cut) in edges {
         if out.is_empty() {
             break;
@@ -194,12 +156,7 @@ pub(crate) fn clip_segment(a: P, b: P, r: &Rect) -> Option<(P, P)> {
     }
     let (dx, dy) = (b.0 - a.0, b.1 - a.1);
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for (p, q) in [
-        (-dx, a.0 - r.x0),
-        (dx, r.x1 - a.0),
-        (-dy, a.1 - r.y0),
-        (dy, r.y1 - a.1),
-    ] {
+    for (p, q) in [(-dx, a.0 - r.x0), (dx, r.x1 - a.0), (-dy, a.1 - r.y0), (dy, r.y1 - a.1)] {
         if p == 0.0 {
             if q < 0.0 {
                 return None;
@@ -216,10 +173,7 @@ pub(crate) fn clip_segment(a: P, b: P, r: &Rect) -> Option<(P, P)> {
             }
         }
     }
-    Some((
-        (a.0 + t0 * dx, a.1 + t0 * dy),
-        (a.0 + t1 * dx, a.1 + t1 * dy),
-    ))
+    Some(((a.0 + t0 * dx, a.1 + t0 * dy), (a.0 + t1 * dx, a.1 + t1 * dy)))
 }
 
 /// The parts of a polyline inside `r`, each with at least two points.
@@ -275,12 +229,7 @@ pub(crate) fn moving_average(points: &[P], window: usize) -> Vec<P> {
 mod tests {
     use super::*;
 
-    const UNIT: Rect = Rect {
-        x0: 0.0,
-        x1: 1.0,
-        y0: 0.0,
-        y1: 1.0,
-    };
+    const UNIT: Rect = Rect { x0: 0.0, x1: 1.0, y0: 0.0, y1: 1.0 };
 
     #[test]
     fn polygon_clipping_cuts_to_the_rectangle() {
@@ -304,9 +253,7 @@ mod tests {
 
     #[test]
     fn moving_average_smooths_and_keeps_length() {
-        let pts: Vec<P> = (0..10)
-            .map(|i| (i as f64, if i % 2 == 0 { 0.0 } else { 2.0 }))
-            .collect();
+        let pts: Vec<P> = (0..10).map(|i| (i as f64, if i % 2 == 0 { 0.0 } else { 2.0 })).collect();
         let ma = moving_average(&pts, 4);
         assert_eq!(ma.len(), 10);
         assert!(ma[3..7].iter().all(|p| (p.1 - 1.0).abs() < 0.5));
@@ -321,13 +268,7 @@ mod tests {
         assert_eq!(nice_step(9.0, 8), 2.0);
         assert_eq!(nice_step(0.9, 10), 0.1);
         assert_eq!(tick_count(-4.5, 4.5, 2.0), 5);
-        let r = Rect {
-            x0: 0.0,
-            x1: 10.0,
-            y0: 0.0,
-            y1: 1.0,
-        }
-        .reshaped(2.0, 2.0);
+        let r = Rect { x0: 0.0, x1: 10.0, y0: 0.0, y1: 1.0 }.reshaped(2.0, 2.0);
         assert!((r.height() - 5.0).abs() < 1e-9 && (r.width() - 10.0).abs() < 1e-9);
     }
 }

@@ -65,16 +65,9 @@ pub(crate) fn series_color(i: usize) -> RGBColor {
 
 /// The pedestrian time ramp: light lavender at `t = 0` to dark purple at `t = 1`.
 pub(crate) fn time_color(t: f64) -> RGBColor {
-    const STOPS: [(f64, (f64, f64, f64)); 3] = [
-        (0.0, (206.0, 196.0, 232.0)),
-        (0.5, (128.0, 100.0, 184.0)),
-        (1.0, (45.0, 0.0, 90.0)),
-    ];
-    let t = if t.is_finite() {
-        t.clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
+    const STOPS: [(f64, (f64, f64, f64)); 3] =
+        [(0.0, (206.0, 196.0, 232.0)), (0.5, (128.0, 100.0, 184.0)), (1.0, (45.0, 0.0, 90.0))];
+    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
     let k = if t <= 0.5 { 0 } else { 1 };
     let (t0, a) = STOPS[k];
     let (t1, b) = STOPS[k + 1];
@@ -84,11 +77,7 @@ pub(crate) fn time_color(t: f64) -> RGBColor {
 }
 
 pub(crate) fn text(size: f64, color: &RGBColor) -> TextStyle<'static> {
-    TextStyle {
-        font: (FONT, size).into_font(),
-        color: color.to_backend_color(),
-        pos: Pos::default(),
-    }
+    TextStyle { font: (FONT, size).into_font(), color: color.to_backend_color(), pos: Pos::default() }
 }
 
 pub(crate) fn text_at(size: f64, color: &RGBColor, h: HPos, v: VPos) -> TextStyle<'static> {
@@ -101,10 +90,7 @@ pub(crate) fn star(cx: i32, cy: i32, r: f64) -> Vec<(i32, i32)> {
         .map(|k| {
             let a = -std::f64::consts::FRAC_PI_2 + k as f64 * std::f64::consts::PI / 5.0;
             let rr = if k % 2 == 0 { r } else { r * 0.45 };
-            (
-                cx + (rr * a.cos()).round() as i32,
-                cy + (rr * a.sin()).round() as i32,
-            )
+            (cx + (rr * a.cos()).round() as i32, cy + (rr * a.sin()).round() as i32)
         })
         .collect()
 }
@@ -121,14 +107,8 @@ pub(crate) fn draw_star(area: &Area, c: (i32, i32), r: f64) -> Drawn {
 
 /// Draws the start marker, a dark square with a white core (pixel coordinates).
 pub(crate) fn draw_start(area: &Area, (x, y): (i32, i32)) -> Drawn {
-    area.draw(&Rectangle::new(
-        [(x - 6, y - 6), (x + 6, y + 6)],
-        INK.filled(),
-    ))?;
-    area.draw(&Rectangle::new(
-        [(x - 3, y - 3), (x + 3, y + 3)],
-        WHITE.filled(),
-    ))?;
+    area.draw(&Rectangle::new([(x - 6, y - 6), (x + 6, y + 6)], INK.filled()))?;
+    area.draw(&Rectangle::new([(x - 3, y - 3), (x + 3, y + 3)], WHITE.filled()))?;
     Ok(())
 }
 
@@ -173,19 +153,11 @@ pub(crate) struct LegendEntry {
 
 impl LegendEntry {
     pub fn new(swatch: Swatch, text: impl Into<String>) -> Self {
-        Self {
-            swatch,
-            text: text.into(),
-            note: false,
-        }
+        Self { swatch, text: text.into(), note: false }
     }
 
     pub fn note(text: impl Into<String>) -> Self {
-        Self {
-            swatch: Swatch::None,
-            text: text.into(),
-            note: true,
-        }
+        Self { swatch: Swatch::None, text: text.into(), note: true }
     }
 }
 
@@ -241,14 +213,8 @@ pub(crate) fn legend_size(entries: &[LegendEntry]) -> (u32, u32) {
         .iter()
         .flat_map(|e| {
             let size = if e.note { NOTE_SIZE } else { LEGEND_SIZE };
-            let indent = if matches!(e.swatch, Swatch::None) {
-                0
-            } else {
-                SWATCH_W + 8
-            };
-            entry_lines(e)
-                .into_iter()
-                .map(move |l| indent + text_width(&l, size))
+            let indent = if matches!(e.swatch, Swatch::None) { 0 } else { SWATCH_W + 8 };
+            entry_lines(e).into_iter().map(move |l| indent + text_width(&l, size))
         })
         .max()
         .unwrap_or(0);
@@ -271,11 +237,7 @@ pub(crate) fn draw_legend(area: &Area, entries: &[LegendEntry], top: i32) -> Dra
         let lines = entry_lines(e);
         let sx = x0 + PAD;
         draw_swatch(area, &e.swatch, (sx, y))?;
-        let tx = if matches!(e.swatch, Swatch::None) {
-            sx
-        } else {
-            sx + SWATCH_W + 8
-        };
+        let tx = if matches!(e.swatch, Swatch::None) { sx } else { sx + SWATCH_W + 8 };
         let style = if e.note {
             text_at(NOTE_SIZE, &MUTED, HPos::Left, VPos::Center)
         } else {
@@ -283,11 +245,7 @@ pub(crate) fn draw_legend(area: &Area, entries: &[LegendEntry], top: i32) -> Dra
         };
         let step = if e.note { NOTE_ROW } else { ROW - 4 };
         for (k, l) in lines.iter().enumerate() {
-            area.draw(&Text::new(
-                l.clone(),
-                (tx, y + k as i32 * step),
-                style.clone(),
-            ))?;
+            area.draw(&Text::new(l.clone(), (tx, y + k as i32 * step), style.clone()))?;
         }
         y += entry_height(e);
     }
@@ -297,22 +255,14 @@ pub(crate) fn draw_legend(area: &Area, entries: &[LegendEntry], top: i32) -> Dra
 fn draw_swatch(area: &Area, s: &Swatch, (x, y): (i32, i32)) -> Drawn {
     let (xm, x1) = (x + SWATCH_W / 2, x + SWATCH_W);
     match s {
-        Swatch::Line(c, w) => {
-            area.draw(&PathElement::new(vec![(x, y), (x1, y)], c.stroke_width(*w)))?
-        }
+        Swatch::Line(c, w) => area.draw(&PathElement::new(vec![(x, y), (x1, y)], c.stroke_width(*w)))?,
         Swatch::RawAndSmooth(c) => {
-            let zig: Vec<(i32, i32)> = (0..=6)
-                .map(|k| (x + k * SWATCH_W / 6, y + if k % 2 == 0 { -4 } else { 4 }))
-                .collect();
+            let zig: Vec<(i32, i32)> =
+                (0..=6).map(|k| (x + k * SWATCH_W / 6, y + if k % 2 == 0 { -4 } else { 4 })).collect();
             area.draw(&PathElement::new(zig, c.mix(0.35).stroke_width(1)))?;
             area.draw(&PathElement::new(vec![(x, y), (x1, y)], c.stroke_width(3)))?;
         }
-        Swatch::Dashed(c) => area.draw(&DashedPathElement::new(
-            vec![(x, y), (x1, y)],
-            6,
-            4,
-            c.stroke_width(2),
-        ))?,
+        Swatch::Dashed(c) => area.draw(&DashedPathElement::new(vec![(x, y), (x1, y)], 6, 4, c.stroke_width(2)))?,
         Swatch::Disc(c) => {
             area.draw(&Circle::new((xm, y), 7, c.mix(0.2).filled()))?;
             area.draw(&Circle::new((xm, y), 7, c.stroke_width(2)))?;
@@ -324,37 +274,17 @@ fn draw_swatch(area: &Area, s: &Swatch, (x, y): (i32, i32)) -> Drawn {
             area.draw(&Circle::new((xm, y), 4, edge.stroke_width(1)))?;
         }
         Swatch::Square(fill, edge) => {
-            area.draw(&Rectangle::new(
-                [(x + 6, y - 7), (x1 - 6, y + 7)],
-                fill.filled(),
-            ))?;
-            area.draw(&Rectangle::new(
-                [(x + 6, y - 7), (x1 - 6, y + 7)],
-                edge.stroke_width(1),
-            ))?;
+            area.draw(&Rectangle::new([(x + 6, y - 7), (x1 - 6, y + 7)], fill.filled()))?;
+            area.draw(&Rectangle::new([(x + 6, y - 7), (x1 - 6, y + 7)], edge.stroke_width(1)))?;
         }
-        Swatch::Band(c) => area.draw(&Rectangle::new(
-            [(x, y - 7), (x1, y + 7)],
-            c.mix(0.15).filled(),
-        ))?,
+        Swatch::Band(c) => area.draw(&Rectangle::new([(x, y - 7), (x1, y + 7)], c.mix(0.15).filled()))?,
         Swatch::Ramp => {
             for k in 0..SWATCH_W {
                 let c = time_color(k as f64 / (SWATCH_W - 1) as f64);
-                area.draw(&PathElement::new(
-                    vec![(x + k, y), (x + k + 1, y)],
-                    c.stroke_width(4),
-                ))?;
+                area.draw(&PathElement::new(vec![(x + k, y), (x + k + 1, y)], c.stroke_width(4)))?;
             }
         }
-        Swatch::Label => draw_label(
-            area,
-            "4s",
-            (xm, y),
-            NOTE_SIZE,
-            &INK,
-            HPos::Center,
-            VPos::Center,
-        )?,
+        Swatch::Label => draw_label(area, "4s", (xm, y), NOTE_SIZE, &INK, HPos::Center, VPos::Center)?,
         Swatch::Start => draw_start(area, (xm, y))?,
         Swatch::Goal => draw_star(area, (xm, y), 9.0)?,
         Swatch::None => {}
@@ -384,15 +314,8 @@ pub(crate) fn draw_label(
         VPos::Center => y - hgt / 2,
         VPos::Bottom => y - hgt,
     };
-    area.draw(&Rectangle::new(
-        [(x0, y0), (x0 + w, y0 + hgt)],
-        WHITE.mix(0.75).filled(),
-    ))?;
-    area.draw(&Text::new(
-        s.to_string(),
-        (x, y),
-        text_at(size, color, h, v),
-    ))?;
+    area.draw(&Rectangle::new([(x0, y0), (x0 + w, y0 + hgt)], WHITE.mix(0.75).filled()))?;
+    area.draw(&Text::new(s.to_string(), (x, y), text_at(size, color, h, v)))?;
     Ok(())
 }
 
@@ -400,23 +323,13 @@ pub(crate) fn draw_label(
 pub(crate) fn draw_time_bar(area: &Area, (x, y): (i32, i32), width: i32, t_max: f64) -> Drawn {
     for k in 0..width {
         let c = time_color(k as f64 / (width - 1).max(1) as f64);
-        area.draw(&Rectangle::new(
-            [(x + k, y), (x + k + 1, y + 10)],
-            c.filled(),
-        ))?;
+        area.draw(&Rectangle::new([(x + k, y), (x + k + 1, y + 10)], c.filled()))?;
     }
-    area.draw(&Rectangle::new(
-        [(x, y), (x + width, y + 10)],
-        MUTED.stroke_width(1),
-    ))?;
+    area.draw(&Rectangle::new([(x, y), (x + width, y + 10)], MUTED.stroke_width(1)))?;
     let s = text_at(NOTE_SIZE, &MUTED, HPos::Left, VPos::Top);
     area.draw(&Text::new("0 s".to_string(), (x, y + 13), s))?;
     let s = text_at(NOTE_SIZE, &MUTED, HPos::Right, VPos::Top);
-    area.draw(&Text::new(
-        format!("{} s", fmt_num(t_max)),
-        (x + width, y + 13),
-        s,
-    ))?;
+    area.draw(&Text::new(format!("{} s", fmt_num(t_max)), (x + width, y + 13), s))?;
     Ok(())
 }
 

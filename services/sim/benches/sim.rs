@@ -57,7 +57,14 @@ fn env_step(c: &mut Criterion) {
 
 fn crowd_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("crowd_step");
-    let cases = [("orca", 5, false), ("orca", 10, false), ("orca", 20, false), ("sfm", 7, true), ("sfm", 7, false), ("sfm", 20, false)];
+    let cases = [
+        ("orca", 5, false),
+        ("orca", 10, false),
+        ("orca", 20, false),
+        ("sfm", 7, true),
+        ("sfm", 7, false),
+        ("sfm", 20, false),
+    ];
     for (model, count, wall) in cases {
         let env = warmed_env(model, count, wall);
         let crowd = env.crowd().clone();
@@ -85,7 +92,11 @@ fn planning(c: &mut Criterion) {
     let mut group = c.benchmark_group("plan_20m_0.1");
     group.bench_function("astar", |b| b.iter(|| black_box(astar(&grid, start, goal))));
     group.bench_function("distance_field", |b| {
-        b.iter_batched(|| grid.clone(), |g| black_box(DistanceField::new(g, Vec2::new(9.0, 9.0))), BatchSize::SmallInput)
+        b.iter_batched(
+            || grid.clone(),
+            |g| black_box(DistanceField::new(g, Vec2::new(9.0, 9.0))),
+            BatchSize::SmallInput,
+        )
     });
     let field = DistanceField::new(grid.clone(), Vec2::new(9.0, 9.0)).expect("field");
     let mut scratch = Vec::new();

@@ -119,11 +119,7 @@ impl RewardConfig {
         } else if e.d_min < self.discomfort_distance {
             (self.discomfort_scale * (e.d_min - self.discomfort_distance), Outcome::Running)
         } else {
-            let progress = self.alpha
-                * (self.fov - e.theta_gl.abs())
-                * self.progress_time
-                * dt
-                * e.speed_ratio;
+            let progress = self.alpha * (self.fov - e.theta_gl.abs()) * self.progress_time * dt * e.speed_ratio;
             (progress, Outcome::Running)
         }
     }
@@ -234,26 +230,14 @@ impl Observation {
     pub fn joint_state(&self, n: usize, out: &mut JointState) {
         let (frame, _) = Frame::toward(self.pos, self.local_goal, self.heading);
         let v = frame.rotate(self.vel);
-        out.robot = [
-            self.d_g as f32,
-            self.theta_gl as f32,
-            v.x as f32,
-            v.y as f32,
-            self.radius as f32,
-            self.v_pref as f32,
-        ];
+        out.robot =
+            [self.d_g as f32, self.theta_gl as f32, v.x as f32, v.y as f32, self.radius as f32, self.v_pref as f32];
         out.humans.clear();
         for (i, h) in self.nearest_humans(n) {
             let _ = i;
             let p = frame.point(h.pos);
             let hv = frame.rotate(h.vel);
-            out.humans.push([
-                p.x as f32,
-                p.y as f32,
-                hv.x as f32,
-                hv.y as f32,
-                (h.radius + self.radius) as f32,
-            ]);
+            out.humans.push([p.x as f32, p.y as f32, hv.x as f32, hv.y as f32, (h.radius + self.radius) as f32]);
         }
     }
 
@@ -372,8 +356,7 @@ impl Env {
             spec.robot.radius,
         );
         let goal = Vec2::new(spec.robot.goal[0], spec.robot.goal[1]);
-        let field = DistanceField::new(grid, goal)
-            .ok_or_else(|| EnvError::NoFreeCell(scenario.source.clone()))?;
+        let field = DistanceField::new(grid, goal).ok_or_else(|| EnvError::NoFreeCell(scenario.source.clone()))?;
         let world = World {
             obstacles: scenario.obstacles.clone(),
             field: Arc::new(field),
@@ -394,14 +377,8 @@ impl Env {
             kinematics: spec.robot.kinematics,
             max_rotation: cfg.max_rotation,
         };
-        let crowd = Crowd::new(
-            Vec::new(),
-            spec.crowd.model,
-            cfg.sfm,
-            cfg.orca,
-            &scenario.obstacles,
-            spec.crowd.robot_visible,
-        );
+        let crowd =
+            Crowd::new(Vec::new(), spec.crowd.model, cfg.sfm, cfg.orca, &scenario.obstacles, spec.crowd.robot_visible);
         let noise_std = spec.crowd.observation_noise;
         let observation = Observation {
             pos: robot.pos,
@@ -485,9 +462,7 @@ impl Env {
     /// A pedestrian's route from `start` to `goal`: straight with no obstacles, else A* on a
     /// grid inflated by its radius, shortened to line-of-sight waypoints.
     fn route(&mut self, start: Vec2, goal: Vec2, radius: f64) -> Vec<Vec2> {
-        if self.scenario.obstacles.is_empty()
-            || self.scenario.obstacles.segment_clear(start, goal, radius)
-        {
+        if self.scenario.obstacles.is_empty() || self.scenario.obstacles.segment_clear(start, goal, radius) {
             return vec![goal];
         }
         let spec = &self.scenario.spec;
@@ -562,12 +537,7 @@ impl Env {
         let start = self.robot.pos;
         let local_goal = self.observation.local_goal;
         let motion: Motion = self.robot.propagate(action, dt);
-        let robot_agent = Agent {
-            pos: start,
-            vel: motion.vel,
-            radius: self.robot.radius,
-            v_pref: self.robot.v_pref,
-        };
+        let robot_agent = Agent { pos: start, vel: motion.vel, radius: self.robot.radius, v_pref: self.robot.v_pref };
         self.crowd.step(dt, &robot_agent, &self.world.obstacles);
         let (d_min, d_min_center) = self.closest_approach(start, motion.vel, dt);
         let hit_obstacle = self.world.obstacles.swept_disc_hits(start, motion.pos, self.robot.radius);
@@ -584,8 +554,7 @@ impl Env {
             theta_gl: theta_to(motion.pos, motion.heading, local_goal),
             speed_ratio: motion.speed_ratio,
         };
-        let (reward, outcome) =
-            self.world.reward.evaluate(&events, self.robot.radius, dt, self.world.time_limit);
+        let (reward, outcome) = self.world.reward.evaluate(&events, self.robot.radius, dt, self.world.time_limit);
         self.outcome = outcome;
         let next_goal = self.world.field.local_goal(motion.pos, self.world.lookahead, &mut self.path_scratch);
         self.observe(next_goal);

@@ -56,12 +56,7 @@ pub struct EpisodeRecord {
 }
 
 /// Runs one episode of `policy` in `env` with `seed`; keeps the trajectory if `record`.
-pub fn run_episode(
-    env: &mut Env,
-    policy: &mut dyn Policy,
-    seed: u64,
-    record: bool,
-) -> Result<EpisodeRecord, EnvError> {
+pub fn run_episode(env: &mut Env, policy: &mut dyn Policy, seed: u64, record: bool) -> Result<EpisodeRecord, EnvError> {
     env.reset(seed)?;
     policy.reset(seed, env.world());
     let discount = env.world().step_discount();
@@ -244,7 +239,5 @@ pub fn evaluate(
     seed: u64,
     record: usize,
 ) -> Result<Vec<EpisodeRecord>, EnvError> {
-    (0..episodes)
-        .map(|i| run_episode(env, policy, seed.wrapping_add(i as u64), i < record))
-        .collect()
+    (0..episodes).map(|i| run_episode(env, policy, seed.wrapping_add(i as u64), i < record)).collect()
 }

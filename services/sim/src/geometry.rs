@@ -47,9 +47,7 @@ pub fn segments_intersect(a0: Vec2, a1: Vec2, b0: Vec2, b1: Vec2) -> bool {
     let d2 = cross(a1 - a0, b1 - a0);
     let d3 = cross(b1 - b0, a0 - b0);
     let d4 = cross(b1 - b0, a1 - b0);
-    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
-        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
-    {
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0)) && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0)) {
         return true;
     }
     // Collinear or touching cases: fall back on distances.
@@ -104,10 +102,7 @@ mod tests {
         let b = Vec2::new(2.0, 0.0);
         assert!((point_segment_distance(Vec2::new(1.0, 1.0), a, b) - 1.0).abs() < 1e-12);
         assert!((point_segment_distance(Vec2::new(3.0, 0.0), a, b) - 1.0).abs() < 1e-12);
-        assert_eq!(
-            segment_segment_distance(a, b, Vec2::new(1.0, -1.0), Vec2::new(1.0, 1.0)),
-            0.0
-        );
+        assert_eq!(segment_segment_distance(a, b, Vec2::new(1.0, -1.0), Vec2::new(1.0, 1.0)), 0.0);
         let d = segment_segment_distance(a, b, Vec2::new(0.0, 0.5), Vec2::new(2.0, 0.5));
         assert!((d - 0.5).abs() < 1e-12);
     }

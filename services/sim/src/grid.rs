@@ -44,22 +44,10 @@ impl OccupancyGrid {
     /// Rasterises `obstacles` over `[min, max]` at `resolution` m per cell; a cell is occupied
     /// when its centre is closer than `inflation` to an obstacle. Cells outside the map do not
     /// exist, so the map border acts as a wall.
-    pub fn new(
-        min: Vec2,
-        max: Vec2,
-        resolution: f64,
-        obstacles: &ObstacleSet,
-        inflation: f64,
-    ) -> Self {
+    pub fn new(min: Vec2, max: Vec2, resolution: f64, obstacles: &ObstacleSet, inflation: f64) -> Self {
         let width = (((max.x - min.x) / resolution).ceil() as usize).max(1);
         let height = (((max.y - min.y) / resolution).ceil() as usize).max(1);
-        let mut grid = Self {
-            origin: min,
-            resolution,
-            width,
-            height,
-            occupied: vec![false; width * height],
-        };
+        let mut grid = Self { origin: min, resolution, width, height, occupied: vec![false; width * height] };
         for poly in obstacles.polygons() {
             let (lo, hi) = poly.bounds();
             let (c0, r0) = grid.clamped_cell(lo - Vec2::repeat(inflation + resolution));
@@ -186,8 +174,7 @@ impl OccupancyGrid {
             }
             if dc != 0
                 && dr != 0
-                && (self.is_occupied((nc as usize, r as usize))
-                    || self.is_occupied((c as usize, nr as usize)))
+                && (self.is_occupied((nc as usize, r as usize)) || self.is_occupied((c as usize, nr as usize)))
             {
                 return None;
             }
@@ -271,10 +258,7 @@ impl Eq for Entry {}
 impl Ord for Entry {
     fn cmp(&self, other: &Self) -> Ordering {
         // Min-heap on priority; among equals prefer the deeper node (larger g).
-        other
-            .priority
-            .total_cmp(&self.priority)
-            .then(self.g.total_cmp(&other.g))
+        other.priority.total_cmp(&self.priority).then(self.g.total_cmp(&other.g))
     }
 }
 impl PartialOrd for Entry {
@@ -570,9 +554,7 @@ mod tests {
                         continue;
                     }
                     let diagonal = dc != 0 && dr != 0;
-                    if diagonal
-                        && (grid.is_occupied((c as usize, cell.1)) || grid.is_occupied((cell.0, r as usize)))
-                    {
+                    if diagonal && (grid.is_occupied((c as usize, cell.1)) || grid.is_occupied((cell.0, r as usize))) {
                         continue;
                     }
                     let j = r as usize * grid.width + c as usize;
@@ -588,13 +570,7 @@ mod tests {
 
     fn random_grid() -> impl Strategy<Value = (usize, usize, Vec<bool>, usize, usize)> {
         (3usize..14, 3usize..14).prop_flat_map(|(w, h)| {
-            (
-                Just(w),
-                Just(h),
-                proptest::collection::vec(proptest::bool::weighted(0.3), w * h),
-                0..w * h,
-                0..w * h,
-            )
+            (Just(w), Just(h), proptest::collection::vec(proptest::bool::weighted(0.3), w * h), 0..w * h, 0..w * h)
         })
     }
 
@@ -624,9 +600,9 @@ mod tests {
             // The goal-rooted field holds the A* length of every cell (paths are symmetric).
             let field = DistanceField::new(grid.clone(), grid.center(start)).unwrap();
             let from_goal = plain_dijkstra(&grid, start);
-            for i in 0..w * h {
+            for (i, expected) in from_goal.iter().enumerate() {
                 let f = field.cell_distance((i % w, i / w));
-                prop_assert!((f - from_goal[i]).abs() < 1e-9 || (f.is_infinite() && from_goal[i].is_infinite()));
+                prop_assert!((f - expected).abs() < 1e-9 || (f.is_infinite() && expected.is_infinite()));
             }
         }
     }

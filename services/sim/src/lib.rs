@@ -10,9 +10,9 @@ pub mod geometry;
 pub mod obstacles;
 
 pub use geometry::Vec2;
-pub mod grid;
-pub mod scenario;
-pub mod robot;
 pub mod env;
-pub mod policy;
 pub mod eval;
+pub mod grid;
+pub mod policy;
+pub mod robot;
+pub mod scenario;

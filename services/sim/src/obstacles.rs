@@ -19,9 +19,7 @@ impl Polygon {
         if points.len() < 3 {
             return None;
         }
-        let area2: f64 = (0..points.len())
-            .map(|i| cross(points[i], points[(i + 1) % points.len()]))
-            .sum();
+        let area2: f64 = (0..points.len()).map(|i| cross(points[i], points[(i + 1) % points.len()])).sum();
         if area2.abs() <= 1e-12 {
             return None;
         }
@@ -109,9 +107,7 @@ impl Polygon {
         if self.contains(p) {
             return 0.0;
         }
-        self.edges()
-            .map(|(a, b)| point_segment_distance(p, a, b))
-            .fold(f64::INFINITY, f64::min)
+        self.edges().map(|(a, b)| point_segment_distance(p, a, b)).fold(f64::INFINITY, f64::min)
     }
 
     /// Distance from the segment `p0`–`p1` to the polygon (0 when it enters or touches it).
@@ -119,9 +115,7 @@ impl Polygon {
         if self.contains(p0) || self.contains(p1) {
             return 0.0;
         }
-        self.edges()
-            .map(|(a, b)| segment_segment_distance(p0, p1, a, b))
-            .fold(f64::INFINITY, f64::min)
+        self.edges().map(|(a, b)| segment_segment_distance(p0, p1, a, b)).fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -212,13 +206,8 @@ mod tests {
 
     #[test]
     fn clockwise_input_is_reoriented() {
-        let p = Polygon::new(vec![
-            Vec2::new(0.0, 0.0),
-            Vec2::new(0.0, 1.0),
-            Vec2::new(1.0, 1.0),
-            Vec2::new(1.0, 0.0),
-        ])
-        .unwrap();
+        let p = Polygon::new(vec![Vec2::new(0.0, 0.0), Vec2::new(0.0, 1.0), Vec2::new(1.0, 1.0), Vec2::new(1.0, 0.0)])
+            .unwrap();
         let area2: f64 = p.edges().map(|(a, b)| cross(a, b)).sum();
         assert!(area2 > 0.0);
         assert!(Polygon::new(vec![Vec2::zeros(), Vec2::new(1.0, 0.0)]).is_none());

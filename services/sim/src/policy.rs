@@ -79,12 +79,7 @@ impl Policy for AStarFollow {
 
 fn observed_agents(obs: &Observation, out: &mut Vec<Agent>) {
     out.clear();
-    out.extend(obs.humans.iter().map(|h| Agent {
-        pos: h.pos,
-        vel: h.vel,
-        radius: h.radius,
-        v_pref: h.vel.norm(),
-    }));
+    out.extend(obs.humans.iter().map(|h| Agent { pos: h.pos, vel: h.vel, radius: h.radius, v_pref: h.vel.norm() }));
 }
 
 /// The robot as an ORCA agent heading for the local goal among the observed pedestrians.

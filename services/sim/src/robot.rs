@@ -59,10 +59,9 @@ impl Robot {
     pub fn propagate(&self, action: Action, dt: f64) -> Motion {
         let (speed, heading) = match (self.kinematics, action) {
             (_, a) if !finite(a) => (0.0, self.heading),
-            (Kinematics::Unicycle, Action::Rot { v, rotation }) => (
-                v.clamp(0.0, self.v_pref),
-                self.heading + rotation.clamp(-self.max_rotation, self.max_rotation),
-            ),
+            (Kinematics::Unicycle, Action::Rot { v, rotation }) => {
+                (v.clamp(0.0, self.v_pref), self.heading + rotation.clamp(-self.max_rotation, self.max_rotation))
+            }
             (Kinematics::Unicycle, Action::Xy { vx, vy }) => {
                 let speed = vx.hypot(vy).min(self.v_pref);
                 if speed < 1e-9 {

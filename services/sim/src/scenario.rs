@@ -268,11 +268,7 @@ impl Scenario {
     }
 
     /// Parses and validates TOML text; `source_name` is used in messages.
-    pub fn from_toml(
-        text: &str,
-        source_name: &str,
-        limits: ScenarioLimits,
-    ) -> Result<Self, ScenarioError> {
+    pub fn from_toml(text: &str, source_name: &str, limits: ScenarioLimits) -> Result<Self, ScenarioError> {
         let spec: ScenarioSpec = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             source_name: source_name.to_string(),
             message: e.to_string().trim_end().to_string(),
@@ -281,11 +277,7 @@ impl Scenario {
     }
 
     /// Validates a spec built in code (the procedural training generator builds them).
-    pub fn from_spec(
-        spec: ScenarioSpec,
-        source_name: &str,
-        limits: ScenarioLimits,
-    ) -> Result<Self, ScenarioError> {
+    pub fn from_spec(spec: ScenarioSpec, source_name: &str, limits: ScenarioLimits) -> Result<Self, ScenarioError> {
         let bad = |key: &str, problem: String| ScenarioError::Invalid {
             source_name: source_name.to_string(),
             key: key.to_string(),
@@ -297,10 +289,7 @@ impl Scenario {
             return Err(bad("time_step", format!("must be in (0, 5] s, got {}", spec.time_step)));
         }
         if !positive(spec.time_limit) || spec.time_limit / spec.time_step > 1e6 {
-            return Err(bad(
-                "time_limit",
-                format!("must be > 0 s and at most 10^6 steps, got {}", spec.time_limit),
-            ));
+            return Err(bad("time_limit", format!("must be > 0 s and at most 10^6 steps, got {}", spec.time_limit)));
         }
         let r = &spec.robot;
         if !finite2(&r.start) {
@@ -320,10 +309,7 @@ impl Scenario {
         }
         let c = &spec.crowd;
         if !(c.observation_noise.is_finite() && c.observation_noise >= 0.0) {
-            return Err(bad(
-                "crowd.observation_noise",
-                format!("must be ≥ 0, got {}", c.observation_noise),
-            ));
+            return Err(bad("crowd.observation_noise", format!("must be ≥ 0, got {}", c.observation_noise)));
         }
         for (i, h) in c.humans.iter().enumerate() {
             let key = |k: &str| format!("crowd.humans[{i}].{k}");
@@ -347,10 +333,7 @@ impl Scenario {
                     return Err(bad(&key("waypoints"), "must be a non-empty list of [x, y]".into()))
                 }
                 (Behavior::Goal | Behavior::Static, Some(_)) => {
-                    return Err(bad(
-                        &key("waypoints"),
-                        "is only allowed with behavior \"loop\"".into(),
-                    ))
+                    return Err(bad(&key("waypoints"), "is only allowed with behavior \"loop\"".into()))
                 }
                 _ => {}
             }
@@ -365,17 +348,20 @@ impl Scenario {
                 return Err(bad("crowd.generator.spawn_noise", format!("must be ≥ 0, got {}", g.spawn_noise)));
             }
             if !positive(g.human_radius) || g.human_radius > 10.0 {
-                return Err(bad("crowd.generator.human_radius", format!("must be in (0, 10] m, got {}", g.human_radius)));
+                return Err(bad(
+                    "crowd.generator.human_radius",
+                    format!("must be in (0, 10] m, got {}", g.human_radius),
+                ));
             }
             if !(g.human_v_pref.is_finite() && g.human_v_pref >= 0.0 && g.human_v_pref <= 20.0) {
-                return Err(bad("crowd.generator.human_v_pref", format!("must be in [0, 20] m/s, got {}", g.human_v_pref)));
+                return Err(bad(
+                    "crowd.generator.human_v_pref",
+                    format!("must be in [0, 20] m/s, got {}", g.human_v_pref),
+                ));
             }
         }
         if count > limits.max_humans {
-            return Err(bad(
-                "crowd",
-                format!("has {count} pedestrians; at most {} are allowed", limits.max_humans),
-            ));
+            return Err(bad("crowd", format!("has {count} pedestrians; at most {} are allowed", limits.max_humans)));
         }
         let m = &spec.map;
         if !positive(m.resolution) {
@@ -389,7 +375,10 @@ impl Scenario {
         if cells > limits.max_grid_cells as f64 {
             return Err(bad(
                 "map",
-                format!("needs {cells:.0} grid cells; at most {} are allowed (raise map.resolution)", limits.max_grid_cells),
+                format!(
+                    "needs {cells:.0} grid cells; at most {} are allowed (raise map.resolution)",
+                    limits.max_grid_cells
+                ),
             ));
         }
         let mut polygons = Vec::new();
@@ -403,14 +392,15 @@ impl Scenario {
                 }
                 ObstacleSpec::Polygon { points } => {
                     if points.iter().any(|p| !finite2(p)) || points.len() > 10_000 {
-                        return Err(bad(&format!("obstacles[{i}].points"), "must be at most 10000 finite [x, y]".into()));
+                        return Err(bad(
+                            &format!("obstacles[{i}].points"),
+                            "must be at most 10000 finite [x, y]".into(),
+                        ));
                     }
                     Polygon::new(points.iter().copied().map(v).collect())
                 }
             };
-            let poly = poly.ok_or_else(|| {
-                bad(&format!("obstacles[{i}]"), "has zero length or area".into())
-            })?;
+            let poly = poly.ok_or_else(|| bad(&format!("obstacles[{i}]"), "has zero length or area".into()))?;
             polygons.push(poly);
         }
         Ok(Self { spec, source: source_name.to_string(), obstacles: ObstacleSet::new(polygons) })

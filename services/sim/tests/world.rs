@@ -118,9 +118,10 @@ fn astar_follow_walks_around_the_wall_to_the_goal() {
     let scenario = Scenario::load("paper_s4").unwrap();
     let mut env = Env::new(scenario, EnvConfig::default()).unwrap();
     // With the pedestrians left out, following the path must reach the goal past the wall.
-    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/scenarios/paper_s4.toml")).unwrap();
-    let empty: String = text.split("[[crowd.humans]]").next().unwrap().to_string()
-        + &text[text.find("[[obstacles]]").unwrap()..];
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../../configs/scenarios/paper_s4.toml")).unwrap();
+    let empty: String =
+        text.split("[[crowd.humans]]").next().unwrap().to_string() + &text[text.find("[[obstacles]]").unwrap()..];
     let scenario = Scenario::from_toml(&empty, "paper_s4_empty", ScenarioLimits::default()).unwrap();
     let mut empty_env = Env::new(scenario, EnvConfig::default()).unwrap();
     let rec = run_episode(&mut empty_env, &mut AStarFollow, 0, false).unwrap();

@@ -176,11 +176,7 @@ impl Crowd {
         self.substeps = substeps;
         self.trace.clear();
         self.trace.extend(self.humans.iter().map(|p| p.agent.pos));
-        let robot_slice: &[Agent] = if self.robot_visible {
-            std::slice::from_ref(robot)
-        } else {
-            &[]
-        };
+        let robot_slice: &[Agent] = if self.robot_visible { std::slice::from_ref(robot) } else { &[] };
         for _ in 0..substeps {
             self.agents.clear();
             self.preferred.clear();
@@ -192,14 +188,7 @@ impl Crowd {
                 self.groups.push(human.group);
             }
             match &mut self.model {
-                Model::Sfm(m) => m.step(
-                    &mut self.agents,
-                    &self.preferred,
-                    &self.groups,
-                    robot_slice,
-                    obstacles,
-                    h,
-                ),
+                Model::Sfm(m) => m.step(&mut self.agents, &self.preferred, &self.groups, robot_slice, obstacles, h),
                 Model::Orca(m) => m.step(&mut self.agents, &self.preferred, robot_slice, h),
             }
             for (human, agent) in self.humans.iter_mut().zip(&self.agents) {

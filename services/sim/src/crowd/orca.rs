@@ -44,12 +44,7 @@ pub struct OrcaParams {
 
 impl Default for OrcaParams {
     fn default() -> Self {
-        Self {
-            neighbor_dist: 10.0,
-            max_neighbors: 10,
-            time_horizon: 5.0,
-            time_horizon_obst: 5.0,
-        }
+        Self { neighbor_dist: 10.0, max_neighbors: 10, time_horizon: 5.0, time_horizon_obst: 5.0 }
     }
 }
 
@@ -176,12 +171,7 @@ impl Orca {
                     convex: n == 2 || left_of(pts[prev], pts[i], pts[next]) >= 0.0,
                 });
             }
-            polys.push(PolyRange {
-                first,
-                end: first + n,
-                min,
-                max,
-            });
+            polys.push(PolyRange { first, end: first + n, min, max });
         }
         let k = params.max_neighbors.min(64);
         Self {
@@ -227,36 +217,18 @@ impl Orca {
     /// `me.v_pref`. A neighbour that is `me` itself (the same reference or an equal value) is
     /// skipped, so `me` may be passed inside `neighbours`.
     pub fn velocity(&mut self, me: &Agent, preferred: Vec2, neighbours: &[Agent], dt: f64) -> Vec2 {
-        let skip = neighbours
-            .iter()
-            .position(|n| std::ptr::eq(n, me) || n == me);
+        let skip = neighbours.iter().position(|n| std::ptr::eq(n, me) || n == me);
         self.plan(me, preferred, neighbours, skip, &[], dt)
     }
 
     /// RVO2's `computeNeighbors` + `computeNewVelocity` for one agent. Neighbours are `a` then
     /// `b`, with `a[skip]` left out.
-    fn plan(
-        &mut self,
-        me: &Agent,
-        preferred: Vec2,
-        a: &[Agent],
-        skip: Option<usize>,
-        b: &[Agent],
-        dt: f64,
-    ) -> Vec2 {
-        let max_speed = if me.v_pref.is_finite() && me.v_pref > 0.0 {
-            me.v_pref
-        } else {
-            0.0
-        };
+    fn plan(&mut self, me: &Agent, preferred: Vec2, a: &[Agent], skip: Option<usize>, b: &[Agent], dt: f64) -> Vec2 {
+        let max_speed = if me.v_pref.is_finite() && me.v_pref > 0.0 { me.v_pref } else { 0.0 };
         if max_speed == 0.0 {
             return Vec2::zeros();
         }
-        let preferred = if preferred.x.is_finite() && preferred.y.is_finite() {
-            preferred
-        } else {
-            Vec2::zeros()
-        };
+        let preferred = if preferred.x.is_finite() && preferred.y.is_finite() { preferred } else { Vec2::zeros() };
         let pos = me.pos;
         let vel = me.vel;
         let radius = me.radius;
@@ -331,11 +303,7 @@ impl Orca {
                 } else {
                     // Nearest boundary point is on a leg; the sign picks which.
                     let (left, right) = legs(rel_pos, dist_sq, comb_r);
-                    dir = if cross(rel_pos, w) > 0.0 {
-                        left
-                    } else {
-                        -right
-                    };
+                    dir = if cross(rel_pos, w) > 0.0 { left } else { -right };
                     u = dir * rel_vel.dot(&dir) - rel_vel;
                 }
             } else {
@@ -346,26 +314,13 @@ impl Orca {
                 dir = Vec2::new(unit_w.y, -unit_w.x);
                 u = unit_w * (comb_r * inv_dt - w_len);
             }
-            push_line(
-                &mut self.lines,
-                Line {
-                    point: vel + u * 0.5,
-                    dir,
-                },
-            );
+            push_line(&mut self.lines, Line { point: vel + u * 0.5, dir });
         }
 
         let mut result = Vec2::zeros();
         let fail = lp2(&self.lines, max_speed, preferred, false, &mut result);
         if fail < self.lines.len() {
-            lp3(
-                &self.lines,
-                num_obst_lines,
-                fail,
-                max_speed,
-                &mut result,
-                &mut self.proj_lines,
-            );
+            lp3(&self.lines, num_obst_lines, fail, max_speed, &mut result, &mut self.proj_lines);
         }
         if !(result.x.is_finite() && result.y.is_finite()) {
             // Standing still is the one velocity that cannot cause a collision of our making.
@@ -411,36 +366,18 @@ impl Orca {
             if s < 0.0 && dist_sq1 <= radius_sq {
                 // Touching the left vertex; a non-convex one is covered by its edges.
                 if o1.convex {
-                    push_line(
-                        lines,
-                        Line {
-                            point: zero,
-                            dir: perp(rel1).normalize(),
-                        },
-                    );
+                    push_line(lines, Line { point: zero, dir: perp(rel1).normalize() });
                 }
                 continue;
             } else if s > 1.0 && dist_sq2 <= radius_sq {
                 // Touching the right vertex; the next edge handles it unless it faces us.
                 if o2.convex && cross(rel2, o2.unit_dir) >= 0.0 {
-                    push_line(
-                        lines,
-                        Line {
-                            point: zero,
-                            dir: perp(rel2).normalize(),
-                        },
-                    );
+                    push_line(lines, Line { point: zero, dir: perp(rel2).normalize() });
                 }
                 continue;
             } else if (0.0..1.0).contains(&s) && dist_sq_line <= radius_sq {
                 // Touching the edge itself.
-                push_line(
-                    lines,
-                    Line {
-                        point: zero,
-                        dir: -o1.unit_dir,
-                    },
-                );
+                push_line(lines, Line { point: zero, dir: -o1.unit_dir });
                 continue;
             }
 
@@ -461,16 +398,8 @@ impl Orca {
                 (left_leg, right_leg) = legs(rel2, dist_sq2, radius);
             } else {
                 // At a non-convex vertex the leg continues the neighbouring edge's cut-off.
-                left_leg = if o1.convex {
-                    legs(rel1, dist_sq1, radius).0
-                } else {
-                    -o1.unit_dir
-                };
-                right_leg = if o2.convex {
-                    legs(rel2, dist_sq2, radius).1
-                } else {
-                    o1.unit_dir
-                };
+                left_leg = if o1.convex { legs(rel1, dist_sq1, radius).0 } else { -o1.unit_dir };
+                right_leg = if o2.convex { legs(rel2, dist_sq2, radius).1 } else { o1.unit_dir };
             }
             let same = j1 == j2;
             let (o1, o2) = (&verts[j1], &verts[j2]);
@@ -492,11 +421,7 @@ impl Orca {
             let left_cut = (o1.point - pos) * inv_th;
             let right_cut = (o2.point - pos) * inv_th;
             let cut_vec = right_cut - left_cut;
-            let t = if same {
-                0.5
-            } else {
-                (vel - left_cut).dot(&cut_vec) / cut_vec.norm_squared()
-            };
+            let t = if same { 0.5 } else { (vel - left_cut).dot(&cut_vec) / cut_vec.norm_squared() };
             let t_left = (vel - left_cut).dot(&left_leg);
             let t_right = (vel - right_cut).dot(&right_leg);
             let r_th = radius * inv_th;
@@ -505,74 +430,33 @@ impl Orca {
                 // Nearest boundary point is on the left cut-off disc.
                 let unit_w = (vel - left_cut).normalize();
                 let dir = Vec2::new(unit_w.y, -unit_w.x);
-                push_line(
-                    lines,
-                    Line {
-                        point: left_cut + unit_w * r_th,
-                        dir,
-                    },
-                );
+                push_line(lines, Line { point: left_cut + unit_w * r_th, dir });
                 continue;
             } else if t > 1.0 && t_right < 0.0 {
                 let unit_w = (vel - right_cut).normalize();
                 let dir = Vec2::new(unit_w.y, -unit_w.x);
-                push_line(
-                    lines,
-                    Line {
-                        point: right_cut + unit_w * r_th,
-                        dir,
-                    },
-                );
+                push_line(lines, Line { point: right_cut + unit_w * r_th, dir });
                 continue;
             }
 
             // Otherwise the nearest of the cut-off segment and the two legs.
             let inf = f64::INFINITY;
-            let d_cut = if same || !(0.0..=1.0).contains(&t) {
-                inf
-            } else {
-                (vel - (left_cut + cut_vec * t)).norm_squared()
-            };
-            let d_left = if t_left < 0.0 {
-                inf
-            } else {
-                (vel - (left_cut + left_leg * t_left)).norm_squared()
-            };
-            let d_right = if t_right < 0.0 {
-                inf
-            } else {
-                (vel - (right_cut + right_leg * t_right)).norm_squared()
-            };
+            let d_cut =
+                if same || !(0.0..=1.0).contains(&t) { inf } else { (vel - (left_cut + cut_vec * t)).norm_squared() };
+            let d_left = if t_left < 0.0 { inf } else { (vel - (left_cut + left_leg * t_left)).norm_squared() };
+            let d_right = if t_right < 0.0 { inf } else { (vel - (right_cut + right_leg * t_right)).norm_squared() };
 
             if d_cut <= d_left && d_cut <= d_right {
                 let dir = -o1.unit_dir;
-                push_line(
-                    lines,
-                    Line {
-                        point: left_cut + perp(dir) * r_th,
-                        dir,
-                    },
-                );
+                push_line(lines, Line { point: left_cut + perp(dir) * r_th, dir });
             } else if d_left <= d_right {
                 if !left_foreign {
                     let dir = left_leg;
-                    push_line(
-                        lines,
-                        Line {
-                            point: left_cut + perp(dir) * r_th,
-                            dir,
-                        },
-                    );
+                    push_line(lines, Line { point: left_cut + perp(dir) * r_th, dir });
                 }
             } else if !right_foreign {
                 let dir = -right_leg;
-                push_line(
-                    lines,
-                    Line {
-                        point: right_cut + perp(dir) * r_th,
-                        dir,
-                    },
-                );
+                push_line(lines, Line { point: right_cut + perp(dir) * r_th, dir });
             }
         }
     }
@@ -597,14 +481,7 @@ fn insert_sorted(list: &mut Vec<(f64, usize)>, item: (f64, usize), cap: usize) {
 
 /// Optimises along line `line_no` subject to lines `0..line_no` and the disc of `radius`
 /// (RVO2's `linearProgram1`). False when the line has no feasible point.
-fn lp1(
-    lines: &[Line],
-    line_no: usize,
-    radius: f64,
-    opt: Vec2,
-    dir_opt: bool,
-    result: &mut Vec2,
-) -> bool {
+fn lp1(lines: &[Line], line_no: usize, radius: f64, opt: Vec2, dir_opt: bool, result: &mut Vec2) -> bool {
     let l = lines[line_no];
     let dot = l.point.dot(&l.dir);
     let disc = dot * dot + radius * radius - l.point.norm_squared();
@@ -675,14 +552,7 @@ fn lp2(lines: &[Line], radius: f64, opt: Vec2, dir_opt: bool, result: &mut Vec2)
 /// When the half-planes leave no feasible velocity: the velocity minimising the largest
 /// violation of the agent lines from `begin` on, obstacle lines (`..num_obst`) kept hard
 /// (RVO2's `linearProgram3`, a 3-D program solved as 2-D ones on projected lines).
-fn lp3(
-    lines: &[Line],
-    num_obst: usize,
-    begin: usize,
-    radius: f64,
-    result: &mut Vec2,
-    proj: &mut Vec<Line>,
-) {
+fn lp3(lines: &[Line], num_obst: usize, begin: usize, radius: f64, result: &mut Vec2, proj: &mut Vec<Line>) {
     let mut distance = 0.0;
     for i in begin..lines.len() {
         let li = lines[i];
@@ -700,13 +570,7 @@ fn lp3(
                 } else {
                     li.point + li.dir * (cross(lj.dir, li.point - lj.point) / det)
                 };
-                push_line(
-                    proj,
-                    Line {
-                        point,
-                        dir: (lj.dir - li.dir).normalize(),
-                    },
-                );
+                push_line(proj, Line { point, dir: (lj.dir - li.dir).normalize() });
             }
             let before = *result;
             if lp2(proj, radius, perp(li.dir), true, result) < proj.len() {
@@ -730,12 +594,7 @@ mod tests {
     const R: f64 = 0.3;
 
     fn agent(x: f64, y: f64) -> Agent {
-        Agent {
-            pos: Vec2::new(x, y),
-            vel: Vec2::zeros(),
-            radius: R,
-            v_pref: 1.0,
-        }
+        Agent { pos: Vec2::new(x, y), vel: Vec2::zeros(), radius: R, v_pref: 1.0 }
     }
 
     /// CrowdNav's ORCA preferred velocity (full speed toward the goal, slower within 1 m), with
@@ -743,11 +602,7 @@ mod tests {
     /// symmetric configurations.
     fn pref_to(a: &Agent, goal: Vec2, rng: &mut ChaCha8Rng) -> Vec2 {
         let d = goal - a.pos;
-        let v = if d.norm() > 1.0 {
-            d.normalize() * a.v_pref
-        } else {
-            d
-        };
+        let v = if d.norm() > 1.0 { d.normalize() * a.v_pref } else { d };
         let angle = rng.random_range(0.0..std::f64::consts::TAU);
         v + Vec2::new(angle.cos(), angle.sin()) * rng.random_range(0.0..1e-4)
     }
@@ -756,8 +611,7 @@ mod tests {
         let mut gap = f64::INFINITY;
         for i in 0..agents.len() {
             for j in i + 1..agents.len() {
-                let d =
-                    (agents[i].pos - agents[j].pos).norm() - agents[i].radius - agents[j].radius;
+                let d = (agents[i].pos - agents[j].pos).norm() - agents[i].radius - agents[j].radius;
                 gap = gap.min(d);
             }
         }
@@ -779,11 +633,7 @@ mod tests {
             assert!(min_gap(&agents) >= -1e-6, "overlap: {agents:?}");
         }
         for i in 0..2 {
-            assert!(
-                (agents[i].pos - goals[i]).norm() < 0.05,
-                "agent {i} at {:?}",
-                agents[i].pos
-            );
+            assert!((agents[i].pos - goals[i]).norm() < 0.05, "agent {i} at {:?}", agents[i].pos);
         }
     }
 
@@ -811,11 +661,7 @@ mod tests {
             }
             orca.step(&mut agents, &pref, &[], DT);
             gap = gap.min(min_gap(&agents));
-            if agents
-                .iter()
-                .zip(&goals)
-                .all(|(a, g)| (a.pos - g).norm() < 0.05)
-            {
+            if agents.iter().zip(&goals).all(|(a, g)| (a.pos - g).norm() < 0.05) {
                 return (Some(step), gap);
             }
         }
@@ -839,10 +685,7 @@ mod tests {
         // the same amounts (checked against its C++ to float precision). So this checks they
         // all arrive and the discs never sink far into each other.
         let (arrived, gap) = circle_crossing(20, 5.0, 1);
-        assert!(
-            arrived.is_some_and(|s| s < 150),
-            "not all arrived: {arrived:?}"
-        );
+        assert!(arrived.is_some_and(|s| s < 150), "not all arrived: {arrived:?}");
         assert!(gap > -0.2, "overlap {gap}");
     }
 
@@ -867,18 +710,11 @@ mod tests {
             let pref = [pref_to(&agents[0], goal, &mut rng)];
             let p0 = agents[0].pos;
             orca.step(&mut agents, &pref, &[], DT);
-            assert!(
-                !obstacles.swept_disc_hits(p0, agents[0].pos, R - 1e-6),
-                "{:?}",
-                agents[0]
-            );
+            assert!(!obstacles.swept_disc_hits(p0, agents[0].pos, R - 1e-6), "{:?}", agents[0]);
         }
         // It came up to the wall (its face is at y = 1.9) and stopped there.
         let a = agents[0];
-        assert!(
-            a.pos.y > 1.9 - R - 0.1 && a.pos.y <= 1.9 - R + 1e-6,
-            "{a:?}"
-        );
+        assert!(a.pos.y > 1.9 - R - 0.1 && a.pos.y <= 1.9 - R + 1e-6, "{a:?}");
         assert!(a.vel.norm() < 0.05, "{a:?}");
     }
 
@@ -891,11 +727,7 @@ mod tests {
         for _ in 0..40 {
             let p0 = agents[0].pos;
             orca.step(&mut agents, &[dir], &[], DT);
-            assert!(
-                !obstacles.swept_disc_hits(p0, agents[0].pos, R - 1e-6),
-                "{:?}",
-                agents[0]
-            );
+            assert!(!obstacles.swept_disc_hits(p0, agents[0].pos, R - 1e-6), "{:?}", agents[0]);
         }
         let a = agents[0];
         // Still below the wall, having moved along it.
@@ -906,11 +738,7 @@ mod tests {
     #[test]
     fn preferred_velocity_is_kept_when_nobody_is_near() {
         let mut orca = Orca::new(OrcaParams::default(), &wall());
-        let me = Agent {
-            pos: Vec2::new(0.0, -20.0),
-            vel: Vec2::new(0.3, 0.1),
-            ..agent(0.0, 0.0)
-        };
+        let me = Agent { pos: Vec2::new(0.0, -20.0), vel: Vec2::new(0.3, 0.1), ..agent(0.0, 0.0) };
         let far = [agent(30.0, -20.0), agent(0.0, -40.0)];
         let pref = Vec2::new(0.6, -0.7);
         assert_eq!(orca.velocity(&me, pref, &far, DT), pref);
@@ -948,9 +776,8 @@ mod tests {
                     v_pref: rng.random_range(0.2..2.0),
                 })
                 .collect();
-            let pref: Vec<Vec2> = (0..n)
-                .map(|_| Vec2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0)))
-                .collect();
+            let pref: Vec<Vec2> =
+                (0..n).map(|_| Vec2::new(rng.random_range(-3.0..3.0), rng.random_range(-3.0..3.0))).collect();
             let robot = [agent(rng.random_range(-5.0..5.0), 0.0)];
             let before = agents.clone();
             orca.step(&mut agents, &pref, &robot, DT);
@@ -971,22 +798,10 @@ mod tests {
         let mut agents = vec![
             agent(0.0, 0.0),
             agent(0.0, 0.0),
-            Agent {
-                pos: nan,
-                ..agent(0.0, 0.0)
-            },
-            Agent {
-                v_pref: f64::NAN,
-                ..agent(1.0, 0.0)
-            },
-            Agent {
-                radius: f64::INFINITY,
-                ..agent(2.0, 0.0)
-            },
-            Agent {
-                pos: Vec2::new(0.0, 2.0),
-                ..agent(0.0, 0.0)
-            },
+            Agent { pos: nan, ..agent(0.0, 0.0) },
+            Agent { v_pref: f64::NAN, ..agent(1.0, 0.0) },
+            Agent { radius: f64::INFINITY, ..agent(2.0, 0.0) },
+            Agent { pos: Vec2::new(0.0, 2.0), ..agent(0.0, 0.0) },
         ];
         let pref = [Vec2::new(1.0, 0.0), nan, Vec2::zeros()];
         for dt in [DT, 0.0, -1.0, f64::NAN] {
@@ -996,12 +811,7 @@ mod tests {
             assert!(a[0].vel.norm() <= 1.0);
         }
         orca.step(&mut agents, &[], &[], DT);
-        let zero = OrcaParams {
-            max_neighbors: 0,
-            time_horizon: 0.0,
-            time_horizon_obst: 0.0,
-            ..Default::default()
-        };
+        let zero = OrcaParams { max_neighbors: 0, time_horizon: 0.0, time_horizon_obst: 0.0, ..Default::default() };
         let mut orca = Orca::new(zero, &wall());
         let v = orca.velocity(&agent(0.0, 1.5), Vec2::new(0.0, 1.0), &agents, DT);
         assert!(v.norm() <= 1.0 + 1e-12);
