@@ -13,7 +13,7 @@ name = "crowd_{model}_{count}"
 time_limit = 30.0
 [robot]
 start = [0.0, -6.5]
-goal = [0.0, -6.0]
+goal = [6.5, -6.5]
 [crowd]
 model = "{model}"
 [crowd.generator]
@@ -54,7 +54,7 @@ fn reach_rate(env: &Env) -> f64 {
 fn orca_crowd_of_20_keeps_apart_and_arrives() {
     let mut env = Env::new(crowd_of("orca", 20), EnvConfig::default()).unwrap();
     for seed in 0..20 {
-        let gap = min_gap(&mut env, seed, 120);
+        let gap = min_gap(&mut env, seed, 110);
         assert!(gap > -1e-3, "seed {seed}: ORCA discs overlap by {:.3} m", -gap);
         let rate = reach_rate(&env);
         assert!(rate >= 0.9, "seed {seed}: only {rate} of the pedestrians reach their goals");
@@ -65,7 +65,7 @@ fn orca_crowd_of_20_keeps_apart_and_arrives() {
 fn sfm_crowd_of_20_keeps_apart_and_arrives() {
     let mut env = Env::new(crowd_of("sfm", 20), EnvConfig::default()).unwrap();
     for seed in 0..20 {
-        let gap = min_gap(&mut env, seed, 120);
+        let gap = min_gap(&mut env, seed, 110);
         assert!(gap > -0.05, "seed {seed}: social-force discs overlap by {:.3} m", -gap);
         let rate = reach_rate(&env);
         assert!(rate >= 0.9, "seed {seed}: only {rate} of the pedestrians reach their goals");

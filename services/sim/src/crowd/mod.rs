@@ -11,7 +11,8 @@ use crate::geometry::Vec2;
 use crate::obstacles::ObstacleSet;
 use serde::{Deserialize, Serialize};
 
-/// Longest integration sub-step of a crowd model (s).
+/// Longest integration sub-step of a crowd model (s). ORCA replans at every sub-step too: at
+/// CrowdNav's 0.25 s a dense crowd of 20 overlaps by up to 8 cm (as RVO2 itself does).
 pub const MAX_SUBSTEP: f64 = 0.05;
 
 /// A disc agent as the crowd models see it.
@@ -166,12 +167,9 @@ impl Crowd {
     /// the scenario made the robot visible.
     pub fn step(&mut self, dt: f64, robot: &Agent, obstacles: &ObstacleSet) {
         let n = self.humans.len();
-        // ORCA plans velocities for a whole step as RVO2 does (CrowdNav steps it at Δt); the
-        // social force is an ODE and is integrated in sub-steps of at most MAX_SUBSTEP.
-        let substeps = match self.model {
-            Model::Orca(_) => 1,
-            Model::Sfm(_) => (dt / MAX_SUBSTEP - 1e-9).ceil().max(1.0) as usize,
-        };
+        // Both models run sub-steps of at most MAX_SUBSTEP: the social force is an ODE, and
+        // ORCA keeps dense crowds apart only when it replans often enough.
+        let substeps = (dt / MAX_SUBSTEP - 1e-9).ceil().max(1.0) as usize;
         let h = dt / substeps as f64;
         self.substeps = substeps;
         self.trace.clear();

@@ -40,11 +40,14 @@ pub struct OrcaParams {
     pub time_horizon: f64,
     /// How far ahead collisions with obstacles are avoided (s).
     pub time_horizon_obst: f64,
+    /// Added to every agent's radius when planning (m): CrowdNav builds its RVO2 agents with
+    /// `radius + 0.01 + safety_space` (safety_space 0), which keeps dense crowds from touching.
+    pub radius_margin: f64,
 }
 
 impl Default for OrcaParams {
     fn default() -> Self {
-        Self { neighbor_dist: 10.0, max_neighbors: 10, time_horizon: 5.0, time_horizon_obst: 5.0 }
+        Self { neighbor_dist: 10.0, max_neighbors: 10, time_horizon: 5.0, time_horizon_obst: 5.0, radius_margin: 0.01 }
     }
 }
 
@@ -231,8 +234,9 @@ impl Orca {
         let preferred = if preferred.x.is_finite() && preferred.y.is_finite() { preferred } else { Vec2::zeros() };
         let pos = me.pos;
         let vel = me.vel;
-        let radius = me.radius;
         let p = self.params;
+        let margin = if p.radius_margin.is_finite() { p.radius_margin.max(0.0) } else { 0.0 };
+        let radius = me.radius + margin;
 
         // Obstacle edges in range whose outer side faces the agent, nearest first.
         self.obst_nb.clear();
@@ -286,7 +290,7 @@ impl Orca {
             let rel_pos = other.pos - pos;
             let rel_vel = vel - other.vel;
             let dist_sq = rel_pos.norm_squared();
-            let comb_r = radius + other.radius;
+            let comb_r = radius + other.radius + margin;
             let comb_r_sq = comb_r * comb_r;
             let (dir, u);
             if dist_sq > comb_r_sq {
