@@ -3,6 +3,7 @@
 
 use anyhow::{Context, Result};
 use serde::Deserialize;
+use socialstar_agent::train::AgentConfig;
 use socialstar_sim::env::EnvConfig;
 use std::path::Path;
 
@@ -15,6 +16,8 @@ pub const DEFAULT_TOML: &str = include_str!("../../configs/default.toml");
 pub struct Config {
     /// The environment: observation, reward and crowd-model constants.
     pub env: EnvConfig,
+    /// The learning core: network, actions, DDQN and the training run.
+    pub agent: AgentConfig,
 }
 
 impl Config {
@@ -69,6 +72,7 @@ impl Config {
             anyhow::ensure!(v.is_finite(), "`env.reward.{key}` must be a finite number, got {v}");
         }
         anyhow::ensure!(r.goal_offset_radii > 0.0, "`env.reward.goal_offset_radii` must be > 0");
+        self.agent.validate().map_err(|m| anyhow::anyhow!("in [agent]: {m}"))?;
         Ok(())
     }
 }

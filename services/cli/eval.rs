@@ -5,12 +5,8 @@ use anyhow::{bail, Context, Result};
 use clap::Args;
 use socialstar_sim::env::{Env, Outcome};
 use socialstar_sim::eval::{evaluate, Metrics};
-use socialstar_sim::policy::{baseline, Policy, BASELINES};
 use socialstar_sim::scenario::Scenario;
 use std::path::PathBuf;
-
-/// Learned policies: their names are reserved; each is refused until it is built.
-const LEARNED: [&str; 3] = ["social-astar", "sarl-star", "iarl"];
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
@@ -40,27 +36,13 @@ pub struct EvalArgs {
     draw: usize,
 }
 
-/// The policy named on the command line.
-pub fn policy_by_name(name: &str, checkpoint: Option<&PathBuf>, cfg: &Config) -> Result<Box<dyn Policy + Send>> {
-    if let Some(p) = baseline(name, cfg.env.orca, cfg.env.sfm) {
-        if let Some(c) = checkpoint {
-            bail!("--checkpoint {}: policy `{name}` is not learned and takes no checkpoint", c.display());
-        }
-        return Ok(p);
-    }
-    if LEARNED.contains(&name) {
-        bail!("policy `{name}` is reserved but not built yet in this version; available now: {}", BASELINES.join(", "));
-    }
-    bail!("unknown policy `{name}`; expected one of: {}, {}", LEARNED.join(", "), BASELINES.join(", "))
-}
-
 pub fn run(args: EvalArgs) -> Result<()> {
     if args.episodes == 0 || args.episodes > 100_000 {
         bail!("--episodes must be in 1..=100000, got {}", args.episodes);
     }
     let cfg = Config::load(args.config.as_deref())?;
     let scenario = Scenario::load(&args.scenario).context("loading the scenario")?;
-    let mut policy = policy_by_name(&args.policy, args.checkpoint.as_ref(), &cfg)?;
+    let mut policy = crate::policies::by_name(&args.policy, args.checkpoint.as_deref(), &cfg)?;
     let name = scenario.spec.name.clone();
     let out = args.out.unwrap_or_else(|| PathBuf::from(format!("runs/eval/{name}-{}", args.policy)));
     let mut env = Env::new(scenario.clone(), cfg.env).context("building the environment")?;

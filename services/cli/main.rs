@@ -3,6 +3,8 @@
 
 mod config;
 mod eval;
+mod policies;
+mod train;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -17,6 +19,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Train Social A*: checkpoints, train_log.csv, reward curve and a final evaluation.
+    Train(train::TrainArgs),
     /// Run a policy on a scenario; write metrics.json and trajectories.svg.
     Eval(eval::EvalArgs),
 }
@@ -31,6 +35,7 @@ fn main() -> ExitCode {
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
     };
     match result {

@@ -172,6 +172,8 @@ pub fn masked_softmax(scores: &Tensor, mask: &Tensor) -> Result<Tensor> {
     let shifted = (scores.broadcast_mul(mask)? + ((mask - 1.0)? * 1e9)?)?;
     let max = shifted.max_keepdim(D::Minus1)?;
     let e = shifted.broadcast_sub(&max)?.exp()?.broadcast_mul(mask)?;
-    let sum = (e.sum_keepdim(D::Minus1)? + 1e-30)?;
+    // A row with anyone in it sums to ≥ 1 (its maximum contributes e⁰); an empty row sums to 0
+    // and is divided by 1. Clamping instead of adding an epsilon keeps the gradient finite.
+    let sum = e.sum_keepdim(D::Minus1)?.clamp(1.0, f64::INFINITY)?;
     e.broadcast_div(&sum)
 }

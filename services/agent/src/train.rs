@@ -148,6 +148,8 @@ pub enum TrainError {
     Log { path: PathBuf, message: String },
     #[error("invalid configuration: {0}")]
     Config(String),
+    #[error("training diverged: the loss became non-finite at update {updates} (lower agent.dqn.learning_rate or reward_scale)")]
+    Diverged { updates: u64 },
 }
 
 /// One row of train_log.csv (SPEC §4).
@@ -376,6 +378,9 @@ pub fn train(
                     update_credit -= 1.0;
                     replay.sample(cfg.dqn.batch_size, &mut sample_rng, &mut batch);
                     let loss = learner.update(&batch)? as f64;
+                    if !loss.is_finite() {
+                        return Err(TrainError::Diverged { updates: learner.updates() });
+                    }
                     loss_avg = if learner.updates() == 1 { loss } else { 0.99 * loss_avg + 0.01 * loss };
                     if learner.updates() % t.policy_sync.max(1) == 0 {
                         policy.network.copy_from(&learner.online)?;

@@ -219,3 +219,23 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let err = checkpoint::load_bytes(&mut other, &checkpoint::to_bytes(&small).unwrap()).unwrap_err().to_string();
     assert!(err.contains("head"), "{err}");
 }
+
+#[test]
+fn gradients_stay_finite_with_empty_crowds() {
+    // An all-padded state once made the softmax's gradient 0/0.
+    let cfg = DqnConfig::default();
+    let mut learner = Learner::new(&NetworkConfig::default(), cfg, &Device::Cpu, 9).unwrap();
+    let mut batch = TransitionBatch::new(7);
+    let empty = Transition { state: state(&[]), next_state: state(&[]), ..transition(1.0, false) };
+    let end = transition(-1.0, true);
+    for k in 0..8 {
+        batch.push(if k % 2 == 0 { &empty } else { &end }, cfg.gamma, true);
+    }
+    for _ in 0..5 {
+        assert!(learner.update(&batch).unwrap().is_finite());
+    }
+    let mut probe = StateBatch::new(7);
+    probe.push(&state(&[]));
+    probe.push(&state(&PEOPLE));
+    assert!(values(&learner.online, &probe).iter().all(|v| v.is_finite()));
+}

@@ -1,0 +1,165 @@
+//! `socialstar train`: trains Social A* and writes checkpoints, train_log.csv, the reward
+//! curve and a final evaluation under `--out`.
+//!
+//! This version runs the single-process loop of the agent library (environments, learner and
+//! replay in one thread); the Zenoh cluster distributes the same parts.
+
+use crate::config::Config;
+use crate::policies::load_learned;
+use anyhow::{Context, Result};
+use clap::Args;
+use indicatif::{ProgressBar, ProgressStyle};
+use socialstar_agent::checkpoint;
+use socialstar_agent::train::{train, LogRow};
+use socialstar_sim::env::Env;
+use socialstar_sim::eval::{evaluate, Metrics};
+use socialstar_sim::scenario::Scenario;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    /// Configuration file (default: the built-in configs/default.toml).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Output folder for checkpoints, train_log.csv, reward_curve.svg and the final evaluation.
+    #[arg(long, default_value = "runs/train")]
+    out: PathBuf,
+    /// Override `agent.train.seed`.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override `agent.train.episodes`.
+    #[arg(long)]
+    episodes: Option<u64>,
+    /// Override `agent.train.max_wall_time_s`, in minutes.
+    #[arg(long)]
+    max_minutes: Option<f64>,
+    /// Episodes of the final evaluation on circle_crossing (test seeds 0, 1, …).
+    #[arg(long, default_value_t = 500)]
+    eval_episodes: usize,
+}
+
+/// The commit the binary runs from, if this is a git checkout.
+pub fn git_commit() -> Option<String> {
+    if let Ok(c) = std::env::var("SOCIALSTAR_GIT_COMMIT") {
+        return Some(c);
+    }
+    let out = std::process::Command::new("git").args(["rev-parse", "HEAD"]).output().ok()?;
+    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+pub fn run(args: TrainArgs) -> Result<()> {
+    let mut cfg = Config::load(args.config.as_deref())?;
+    if let Some(s) = args.seed {
+        cfg.agent.train.seed = s;
+    }
+    if let Some(e) = args.episodes {
+        anyhow::ensure!(e > 0, "--episodes must be ≥ 1");
+        cfg.agent.train.episodes = e;
+    }
+    if let Some(m) = args.max_minutes {
+        anyhow::ensure!(m.is_finite() && m > 0.0, "--max-minutes must be > 0, got {m}");
+        cfg.agent.train.max_wall_time_s = m * 60.0;
+    }
+    let out = &args.out;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let bar = ProgressBar::new(cfg.agent.train.episodes);
+    bar.set_style(
+        ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes  {msg}")
+            .map(|s| s.progress_chars("=> "))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let started = Instant::now();
+    let mut on_episode = |row: &LogRow| {
+        bar.set_position(row.episodes);
+        bar.set_message(format!(
+            "success {:.2} collision {:.2} loss {:.4} ε {:.2} {:.0} steps/s",
+            row.success_rate,
+            row.collision_rate,
+            row.loss,
+            row.epsilon,
+            row.env_steps as f64 / started.elapsed().as_secs_f64().max(1e-9)
+        ));
+    };
+    let summary =
+        train(&cfg.agent, &cfg.env, "social-astar", out, git_commit(), &mut on_episode).context("training")?;
+    bar.finish();
+    let log = out.join("train_log.csv");
+    reward_curve(&log, &out.join("reward_curve.svg"))?;
+    let chosen = summary.best_checkpoint.clone().unwrap_or_else(|| summary.final_checkpoint.clone());
+    eprintln!(
+        "trained {} episodes, {} steps, {} updates in {:.0} s; evaluating {} on circle_crossing",
+        summary.episodes,
+        summary.env_steps,
+        summary.updates,
+        summary.wall_time_s,
+        chosen.display()
+    );
+    let metrics = final_evaluation(&chosen, &cfg, args.eval_episodes, &out.join("eval"))?;
+    let mut record = checkpoint::load_record(&chosen)?;
+    record.evaluation = serde_json::json!({
+        "circle_crossing": metrics,
+        "validation": record.evaluation.get("validation").cloned().unwrap_or(serde_json::Value::Null),
+    });
+    let (net, _) = checkpoint::load(&chosen, &candle_core::Device::Cpu)?;
+    checkpoint::save(&out.join("model.safetensors"), &net, &record)?;
+    println!(
+        "circle_crossing ({} episodes): success {:.3}, collision {:.3}, timeout {:.3}\nmodel: {}",
+        metrics.episodes,
+        metrics.success_rate,
+        metrics.collision_rate,
+        metrics.timeout_rate,
+        out.join("model.safetensors").display()
+    );
+    Ok(())
+}
+
+/// Evaluates a checkpoint on circle_crossing's test seeds and writes metrics.json there.
+fn final_evaluation(path: &Path, cfg: &Config, episodes: usize, dir: &Path) -> Result<Metrics> {
+    let mut policy = load_learned("social-astar", path, cfg)?;
+    let scenario = Scenario::load("circle_crossing")?;
+    let mut env = Env::new(scenario.clone(), cfg.env)?;
+    let records = evaluate(&mut env, &mut policy, episodes, 0, 5)?;
+    let metrics = Metrics::summarize("circle_crossing", "social-astar", 0, &records);
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    std::fs::write(dir.join("metrics.json"), serde_json::to_string_pretty(&metrics)? + "\n")?;
+    let runs: Vec<(String, &socialstar_sim::eval::Trajectory)> = records
+        .iter()
+        .filter_map(|r| r.trajectory.as_ref().map(|t| (format!("seed {}: {:?}", r.seed, r.outcome).to_lowercase(), t)))
+        .collect();
+    socialstar_report::trajectories_svg(
+        &dir.join("trajectories.svg"),
+        "social-astar on circle_crossing",
+        &scenario,
+        &runs,
+    )?;
+    Ok(metrics)
+}
+
+/// The paper's Fig. 4 from train_log.csv: mean return and success rate over episodes.
+pub fn reward_curve(log: &Path, svg: &Path) -> Result<()> {
+    let mut reader = csv::Reader::from_path(log).with_context(|| format!("cannot read {}", log.display()))?;
+    let mut ret = Vec::new();
+    let mut success = Vec::new();
+    for row in reader.deserialize::<LogRow>() {
+        let row = row.with_context(|| format!("{}: malformed row", log.display()))?;
+        ret.push((row.episodes as f64, row.mean_return));
+        success.push((row.episodes as f64, row.success_rate));
+    }
+    socialstar_report::curve_svg(
+        svg,
+        "Training reward (mean discounted return, last 100 episodes)",
+        "episode",
+        "return",
+        &[("mean return".to_string(), ret)],
+    )?;
+    let success_svg = svg.with_file_name("success_curve.svg");
+    socialstar_report::curve_svg(
+        &success_svg,
+        "Training success rate (last 100 episodes)",
+        "episode",
+        "success rate",
+        &[("success rate".to_string(), success)],
+    )?;
+    Ok(())
+}
