@@ -1,0 +1,279 @@
+//! The evaluator's queryable (`keys::eval(run)`), in JSON so that any Zenoh client in any
+//! language can ask: an [`EvalRequest`] in, an [`EvalReply`] (metrics.json or
+//! `{"error": "..."}`) out.
+
+use serde::{Deserialize, Serialize};
+use socialstar_sim::eval::Metrics;
+
+/// The largest request [`decode_eval_request`] parses, 1 MiB (an inline scenario included).
+pub const MAX_EVAL_REQUEST_BYTES: usize = 1 << 20;
+
+/// A query on `keys::eval(run)`, e.g.
+/// `{"scenario": "corridor", "policy": "social-astar", "episodes": 20, "seed": 7}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalRequest {
+    /// A scenario by name, as the CLI's `--scenario`. Exactly one of `scenario` and
+    /// `scenario_toml` is given.
+    #[serde(default)]
+    pub scenario: Option<String>,
+    /// A scenario file's contents, inline.
+    #[serde(default)]
+    pub scenario_toml: Option<String>,
+    /// The policy to evaluate, as the CLI's `--policy`.
+    pub policy: String,
+    /// Episodes to run, default 1, at most `EvalLimits::max_episodes`.
+    #[serde(default = "one")]
+    pub episodes: usize,
+    /// The first episode's seed, default 0; episode i uses `seed + i`.
+    #[serde(default)]
+    pub seed: u64,
+    /// A checkpoint to load the policy's weights from (at most one of `checkpoint` and
+    /// `weights_version`; neither: the evaluator's latest weights).
+    #[serde(default)]
+    pub checkpoint: Option<String>,
+    /// The `Weights::version` to evaluate; the evaluator answers with an error if it does not
+    /// hold that version.
+    #[serde(default)]
+    pub weights_version: Option<u64>,
+}
+
+fn one() -> usize {
+    1
+}
+
+impl EvalRequest {
+    /// Checks what can be checked before loading the scenario: exactly one of `scenario` and
+    /// `scenario_toml`, neither empty; a non-empty `policy`; `episodes` in
+    /// `1..=limits.max_episodes`; not both `checkpoint` and `weights_version`. The message
+    /// names the field and what it must be. The scenario's size is checked once loaded, with
+    /// [`EvalLimits::check_scenario`].
+    pub fn validate(&self, limits: &EvalLimits) -> Result<(), String> {
+        match (&self.scenario, &self.scenario_toml) {
+            (Some(_), Some(_)) => return Err("both `scenario` and `scenario_toml` given; give exactly one".into()),
+            (None, None) => return Err("neither `scenario` nor `scenario_toml` given; give exactly one".into()),
+            (Some(s), None) if s.trim().is_empty() => return Err("`scenario` is empty".into()),
+            (None, Some(t)) if t.trim().is_empty() => return Err("`scenario_toml` is empty".into()),
+            _ => {}
+        }
+        if self.policy.trim().is_empty() {
+            return Err("`policy` is empty".into());
+        }
+        if !(1..=limits.max_episodes).contains(&self.episodes) {
+            return Err(format!("`episodes` is {}; it must be between 1 and {}", self.episodes, limits.max_episodes));
+        }
+        if self.checkpoint.is_some() && self.weights_version.is_some() {
+            return Err("both `checkpoint` and `weights_version` given; give at most one".into());
+        }
+        Ok(())
+    }
+}
+
+/// What one eval query may cost (SPEC §6); the evaluator's configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvalLimits {
+    /// Episodes per query, default 1000.
+    pub max_episodes: usize,
+    /// Pedestrians in the scenario, default 200.
+    pub max_humans: usize,
+    /// Cells of the scenario's occupancy grid, default 4 000 000.
+    pub max_grid_cells: usize,
+}
+
+impl Default for EvalLimits {
+    fn default() -> Self {
+        Self { max_episodes: 1000, max_humans: 200, max_grid_cells: 4_000_000 }
+    }
+}
+
+impl EvalLimits {
+    /// Checks a loaded scenario's size: `humans` pedestrians, a grid of `grid_cells` cells.
+    pub fn check_scenario(&self, humans: usize, grid_cells: usize) -> Result<(), String> {
+        if humans > self.max_humans {
+            return Err(format!("the scenario has {humans} pedestrians, more than the {} allowed", self.max_humans));
+        }
+        if grid_cells > self.max_grid_cells {
+            return Err(format!(
+                "the scenario's grid has {grid_cells} cells, more than the {} allowed",
+                self.max_grid_cells
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The evaluator's answer: metrics.json as the CLI writes it, or `{"error": "..."}`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+#[allow(clippy::large_enum_variant, reason = "one reply per query, built and sent at once; boxing buys nothing")]
+pub enum EvalReply {
+    Ok(Metrics),
+    Error { error: String },
+}
+
+impl EvalReply {
+    /// `{"error": message}`.
+    pub fn error(message: impl Into<String>) -> Self {
+        Self::Error { error: message.into() }
+    }
+}
+
+/// Parses a query's payload. Does not [`EvalRequest::validate`] it: the limits are the
+/// evaluator's.
+pub fn decode_eval_request(bytes: &[u8]) -> Result<EvalRequest, String> {
+    if bytes.len() > MAX_EVAL_REQUEST_BYTES {
+        return Err(format!("eval request of {} bytes is over the {MAX_EVAL_REQUEST_BYTES}-byte limit", bytes.len()));
+    }
+    serde_json::from_slice(bytes).map_err(|e| format!("invalid eval request: {e}"))
+}
+
+/// The reply's JSON.
+pub fn encode_eval_reply(reply: &EvalReply) -> Vec<u8> {
+    match serde_json::to_vec(reply) {
+        Ok(bytes) => bytes,
+        // serde_json fails only on non-string map keys and on errors raised by Serialize impls,
+        // neither of which Metrics has; answer with an error rather than nothing all the same.
+        Err(e) => serde_json::to_vec(&EvalReply::error(format!("cannot encode the reply: {e}")))
+            .unwrap_or_else(|_| br#"{"error":"cannot encode the reply"}"#.to_vec()),
+    }
+}
+
+/// Parses a reply, for clients of the queryable.
+pub fn decode_eval_reply(bytes: &[u8]) -> Result<EvalReply, String> {
+    serde_json::from_slice(bytes).map_err(|e| format!("invalid eval reply: {e}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use socialstar_sim::env::Outcome;
+    use socialstar_sim::eval::{EpisodeSummary, MeanStd};
+
+    fn request(json: &str) -> Result<EvalRequest, String> {
+        decode_eval_request(json.as_bytes())
+    }
+
+    fn valid(json: &str) -> Result<EvalRequest, String> {
+        let r = request(json)?;
+        r.validate(&EvalLimits::default())?;
+        Ok(r)
+    }
+
+    #[test]
+    fn defaults_are_applied() -> Result<(), String> {
+        let r = valid(r#"{"scenario": "corridor", "policy": "social-astar"}"#)?;
+        assert_eq!(
+            r,
+            EvalRequest {
+                scenario: Some("corridor".into()),
+                scenario_toml: None,
+                policy: "social-astar".into(),
+                episodes: 1,
+                seed: 0,
+                checkpoint: None,
+                weights_version: None,
+            }
+        );
+        let r = valid(
+            r#"{"scenario_toml": "[world]\n", "policy": "dqn", "episodes": 1000, "seed": 9, "weights_version": 4}"#,
+        )?;
+        assert_eq!((r.episodes, r.seed, r.weights_version), (1000, 9, Some(4)));
+        Ok(())
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let err = request(r#"{"scenario": "a", "policy": "p", "episdoes": 3}"#).err().unwrap_or_default();
+        assert!(err.contains("unknown field `episdoes`"), "{err}");
+    }
+
+    #[test]
+    fn bad_requests_are_refused_with_the_field_named() {
+        for (json, needle) in [
+            (r#"{"scenario": "a", "scenario_toml": "b", "policy": "p"}"#, "both `scenario` and `scenario_toml`"),
+            (r#"{"policy": "p"}"#, "neither `scenario` nor `scenario_toml`"),
+            (r#"{"scenario": "", "policy": "p"}"#, "`scenario` is empty"),
+            (r#"{"scenario": "a", "policy": " "}"#, "`policy` is empty"),
+            (r#"{"scenario": "a", "policy": "p", "episodes": 0}"#, "`episodes` is 0"),
+            (r#"{"scenario": "a", "policy": "p", "episodes": 1001}"#, "`episodes` is 1001"),
+            (r#"{"scenario": "a", "policy": "p", "checkpoint": "c", "weights_version": 1}"#, "`checkpoint` and"),
+            (r#"{"scenario": "a"}"#, "missing field `policy`"),
+            (r#"{"scenario": "a", "policy": "p", "episodes": -1}"#, "invalid value"),
+            (r#"{"scenario": 3, "policy": "p"}"#, "invalid type"),
+            (r#"{"scenario": "a", "policy": "p"} x"#, "trailing characters"),
+            (r#"["scenario"]"#, "invalid eval request"),
+            ("", "EOF"),
+        ] {
+            let err = valid(json).err().unwrap_or_default();
+            assert!(err.contains(needle), "{json}: {err}");
+        }
+        let err = decode_eval_request(&[0xff, 0xfe]).err().unwrap_or_default();
+        assert!(err.starts_with("invalid eval request"), "{err}");
+    }
+
+    #[test]
+    fn limits_are_configurable_and_bound_the_size() -> Result<(), String> {
+        let tight = EvalLimits { max_episodes: 5, ..EvalLimits::default() };
+        let r = request(r#"{"scenario": "a", "policy": "p", "episodes": 6}"#)?;
+        let err = r.validate(&tight).err().unwrap_or_default();
+        assert!(err.contains("between 1 and 5"), "{err}");
+        let huge = format!(r#"{{"scenario_toml": "{}", "policy": "p"}}"#, "x".repeat(MAX_EVAL_REQUEST_BYTES));
+        let err = request(&huge).err().unwrap_or_default();
+        assert!(err.contains("over the 1048576-byte limit"), "{err}");
+        let limits: EvalLimits = serde_json::from_str(r#"{"max_humans": 10}"#).map_err(|e| e.to_string())?;
+        assert_eq!(limits, EvalLimits { max_humans: 10, ..EvalLimits::default() });
+        assert!(serde_json::from_str::<EvalLimits>(r#"{"max_human": 10}"#).is_err());
+        assert_eq!(EvalLimits::default().check_scenario(200, 4_000_000), Ok(()));
+        let err = EvalLimits::default().check_scenario(201, 1).err().unwrap_or_default();
+        assert!(err.contains("201 pedestrians"), "{err}");
+        let err = EvalLimits::default().check_scenario(1, 4_000_001).err().unwrap_or_default();
+        assert!(err.contains("4000001 cells"), "{err}");
+        Ok(())
+    }
+
+    fn metrics() -> Metrics {
+        Metrics {
+            scenario: "corridor".into(),
+            policy: "social-astar".into(),
+            episodes: 1,
+            seed: 3,
+            success_rate: 1.0,
+            collision_rate: 0.0,
+            timeout_rate: 0.0,
+            nav_time_s: Some(MeanStd { mean: 12.5, std: 0.0 }),
+            path_length_m: Some(MeanStd { mean: 14.0, std: 0.0 }),
+            min_distance_m: None,
+            min_center_distance_m: None,
+            discomfort_frequency: 0.0,
+            discounted_return: Some(0.5),
+            per_episode: vec![EpisodeSummary {
+                seed: 3,
+                outcome: Outcome::Success,
+                nav_time_s: Some(12.5),
+                path_length_m: 14.0,
+                min_distance_m: None,
+                min_center_distance_m: None,
+                steps: 50,
+                discounted_return: 0.5,
+            }],
+        }
+    }
+
+    #[test]
+    fn reply_is_metrics_json_or_an_error_object() -> Result<(), String> {
+        let ok = EvalReply::Ok(metrics());
+        let bytes = encode_eval_reply(&ok);
+        let as_metrics: Metrics = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
+        assert_eq!(as_metrics, metrics());
+        assert_eq!(decode_eval_reply(&bytes)?, ok);
+        let as_value: serde_json::Value = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
+        assert_eq!(as_value, serde_json::to_value(metrics()).map_err(|e| e.to_string())?);
+
+        let err = EvalReply::error("`episodes` is 0");
+        let bytes = encode_eval_reply(&err);
+        assert_eq!(bytes, br#"{"error":"`episodes` is 0"}"#);
+        assert_eq!(decode_eval_reply(&bytes)?, err);
+        Ok(())
+    }
+}

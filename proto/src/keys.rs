@@ -1,0 +1,369 @@
+//! Every Zenoh key expression of the cluster (SPEC §6), each built by one function here.
+//!
+//! Layout, under the prefix `socialstar/<run>`:
+//!
+//! | key                                   | what                                   | payload |
+//! |---------------------------------------|----------------------------------------|---------|
+//! | `socialstar/<run>/transitions/<worker>` | batches of transitions of one worker | binary `TransitionBatch` |
+//! | `socialstar/<run>/episodes/<worker>`  | one summary per finished episode       | binary `EpisodeSummary` |
+//! | `socialstar/<run>/weights/policy`     | the online network                     | binary `Weights` |
+//! | `socialstar/<run>/weights/target`     | the target network                     | binary `Weights` |
+//! | `socialstar/<run>/replay/sample`      | queryable: n transitions               | binary `SampleRequest` → `SampleReply` |
+//! | `socialstar/<run>/eval`               | queryable: an evaluation               | JSON `EvalRequest` → `EvalReply` |
+//! | `socialstar/<run>/alive/<service>/<id>` | liveliness tokens                    | none |
+//!
+//! Names (`<run>`, `<worker>`, `<service>`, `<id>`) are checked once, where they enter a
+//! service (its `--run` flag, its worker id), with [`check_name`]; the key functions then take
+//! them as already checked and only `debug_assert!` it. A name that passed [`check_name`] holds
+//! no `/` nor any of Zenoh's special characters (`*`, `$`, `?`, `#`), so it can neither add a
+//! level to a key nor turn a key into a wildcard.
+//!
+//! The other direction, [`kind_of`], [`worker_of`] and [`run_of`], reads a received key. They
+//! accept only keys of exactly the layout above and never allocate, so hostile or huge keys
+//! cost little and map to the bounded label `unknown`.
+
+use std::fmt;
+
+/// The first level of every key.
+pub const PREFIX: &str = "socialstar";
+
+/// The run name a service uses when `--run` is not given.
+pub const DEFAULT_RUN: &str = "default";
+
+/// The longest run, worker, service or id name, in bytes.
+pub const MAX_NAME_LEN: usize = 64;
+
+/// The longest key [`kind_of`] looks into: the prefix plus at most four names and separators.
+/// Longer keys cannot be ours and are `unknown` without being split.
+pub const MAX_KEY_LEN: usize = PREFIX.len() + 4 * (MAX_NAME_LEN + 1);
+
+/// Every label [`kind_of`] can return, e.g. to pre-register Prometheus label values.
+pub const KINDS: [&str; 7] = ["transitions", "episodes", "weights", "replay", "eval", "alive", "unknown"];
+
+/// What is wrong with a name; see [`KeyError`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NameProblem {
+    /// The name is empty.
+    Empty,
+    /// The name has `len` bytes, more than [`MAX_NAME_LEN`].
+    TooLong { len: usize },
+    /// The name holds `ch`, at byte `at`, outside `[A-Za-z0-9_.-]`.
+    BadChar { ch: char, at: usize },
+    /// The name is `.` or `..`, which would read as a path.
+    Dots,
+}
+
+impl fmt::Display for NameProblem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Empty => write!(f, "is empty"),
+            Self::TooLong { len } => write!(f, "has {len} bytes, more than the {MAX_NAME_LEN} allowed"),
+            Self::BadChar { ch, at } => {
+                write!(f, "holds {ch:?} at byte {at}; only A-Z, a-z, 0-9, '_', '.' and '-' are allowed")
+            }
+            Self::Dots => write!(f, "is only dots, which would read as a path"),
+        }
+    }
+}
+
+/// A run, worker, service or id name that cannot be part of a key.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{kind} name {name:?} {problem}")]
+pub struct KeyError {
+    /// What the name names (`run`, `worker`, …), as the caller gave it.
+    pub kind: String,
+    /// The name, cut to its first [`MAX_NAME_LEN`] + 1 characters so that a huge one does not
+    /// flood a log.
+    pub name: String,
+    /// What is wrong.
+    pub problem: NameProblem,
+}
+
+/// Checks that `name` can stand for one level of a key: 1 to [`MAX_NAME_LEN`] bytes of
+/// `[A-Za-z0-9_.-]`, and not `.` or `..`. `kind` says what the name is (`run`, `worker`,
+/// `service`, `id`) and appears in the error.
+pub fn check_name(kind: &str, name: &str) -> Result<(), KeyError> {
+    match name_problem(name) {
+        None => Ok(()),
+        Some(problem) => {
+            Err(KeyError { kind: kind.to_string(), name: name.chars().take(MAX_NAME_LEN + 1).collect(), problem })
+        }
+    }
+}
+
+fn name_problem(name: &str) -> Option<NameProblem> {
+    if name.is_empty() {
+        return Some(NameProblem::Empty);
+    }
+    if name.len() > MAX_NAME_LEN {
+        return Some(NameProblem::TooLong { len: name.len() });
+    }
+    if let Some((at, ch)) =
+        name.char_indices().find(|&(_, c)| !(c.is_ascii_alphanumeric() || c == '_' || c == '.' || c == '-'))
+    {
+        return Some(NameProblem::BadChar { ch, at });
+    }
+    if name == "." || name == ".." {
+        return Some(NameProblem::Dots);
+    }
+    None
+}
+
+fn is_name(name: &str) -> bool {
+    name_problem(name).is_none()
+}
+
+fn checked(names: &[&str]) -> bool {
+    names.iter().all(|n| is_name(n))
+}
+
+/// `socialstar/<run>/transitions/<worker>`: where worker `worker` publishes its
+/// `TransitionBatch`es. `run` and `worker` must have passed [`check_name`].
+pub fn transitions(run: &str, worker: &str) -> String {
+    debug_assert!(checked(&[run, worker]), "unchecked name in key: {run:?}, {worker:?}");
+    format!("{PREFIX}/{run}/transitions/{worker}")
+}
+
+/// `socialstar/<run>/transitions/*`: the learner's subscription to every worker's batches.
+/// `run` must have passed [`check_name`].
+pub fn transitions_all(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/transitions/*")
+}
+
+/// `socialstar/<run>/episodes/<worker>`: where worker `worker` publishes one `EpisodeSummary`
+/// per finished episode. `run` and `worker` must have passed [`check_name`].
+pub fn episodes(run: &str, worker: &str) -> String {
+    debug_assert!(checked(&[run, worker]), "unchecked name in key: {run:?}, {worker:?}");
+    format!("{PREFIX}/{run}/episodes/{worker}")
+}
+
+/// `socialstar/<run>/episodes/*`: every worker's episode summaries. `run` must have passed
+/// [`check_name`].
+pub fn episodes_all(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/episodes/*")
+}
+
+/// `socialstar/<run>/weights/policy`: the online network's `Weights`, published by the learner.
+/// `run` must have passed [`check_name`].
+pub fn weights_policy(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/weights/policy")
+}
+
+/// `socialstar/<run>/weights/target`: the target network's `Weights`. `run` must have passed
+/// [`check_name`].
+pub fn weights_target(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/weights/target")
+}
+
+/// `socialstar/<run>/weights/*`: both networks' weights. `run` must have passed [`check_name`].
+pub fn weights_all(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/weights/*")
+}
+
+/// `socialstar/<run>/replay/sample`: the replay memory's queryable; a `SampleRequest` asks for
+/// n transitions, a `SampleReply` carries them. `run` must have passed [`check_name`].
+pub fn replay_sample(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/replay/sample")
+}
+
+/// `socialstar/<run>/eval`: the evaluator's queryable, JSON both ways (`EvalRequest`,
+/// `EvalReply`). `run` must have passed [`check_name`].
+pub fn eval(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/eval")
+}
+
+/// `socialstar/<run>/alive/<service>/<id>`: the liveliness token of instance `id` of `service`
+/// (`learner`, `worker`, `evaluator`, …). All three names must have passed [`check_name`].
+pub fn alive(run: &str, service: &str, id: &str) -> String {
+    debug_assert!(checked(&[run, service, id]), "unchecked name in key: {run:?}, {service:?}, {id:?}");
+    format!("{PREFIX}/{run}/alive/{service}/{id}")
+}
+
+/// `socialstar/<run>/alive/<service>/*`: the tokens of every instance of `service`. Both names
+/// must have passed [`check_name`].
+pub fn alive_service(run: &str, service: &str) -> String {
+    debug_assert!(checked(&[run, service]), "unchecked name in key: {run:?}, {service:?}");
+    format!("{PREFIX}/{run}/alive/{service}/*")
+}
+
+/// `socialstar/<run>/alive/**`: every liveliness token of the run. `run` must have passed
+/// [`check_name`].
+pub fn alive_all(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/alive/**")
+}
+
+/// A received key, taken apart.
+struct Parsed<'a> {
+    run: &'a str,
+    kind: &'static str,
+    worker: Option<&'a str>,
+}
+
+fn parse(key: &str) -> Option<Parsed<'_>> {
+    if key.len() > MAX_KEY_LEN {
+        return None;
+    }
+    let mut levels = key.split('/');
+    if levels.next()? != PREFIX {
+        return None;
+    }
+    let run = levels.next().filter(|r| is_name(r))?;
+    let kind = levels.next()?;
+    let (a, b) = (levels.next(), levels.next());
+    if levels.next().is_some() {
+        return None;
+    }
+    let (kind, worker) = match (kind, a, b) {
+        ("transitions", Some(w), None) if is_name(w) => ("transitions", Some(w)),
+        ("episodes", Some(w), None) if is_name(w) => ("episodes", Some(w)),
+        ("weights", Some("policy" | "target"), None) => ("weights", None),
+        ("replay", Some("sample"), None) => ("replay", None),
+        ("eval", None, None) => ("eval", None),
+        ("alive", Some(s), Some(id)) if is_name(s) && is_name(id) => ("alive", None),
+        _ => return None,
+    };
+    Some(Parsed { run, kind, worker })
+}
+
+/// The kind of a received key, one of [`KINDS`]: `transitions`, `episodes`, `weights`,
+/// `replay`, `eval`, `alive`, or `unknown` for anything not of exactly our layout (wildcards,
+/// extra levels, bad names, keys longer than [`MAX_KEY_LEN`]). Bounded, so fit for a
+/// Prometheus label.
+pub fn kind_of(key: &str) -> &'static str {
+    parse(key).map_or("unknown", |p| p.kind)
+}
+
+/// The worker id of a `transitions` or `episodes` key, `None` for any other key.
+pub fn worker_of(key: &str) -> Option<&str> {
+    parse(key).and_then(|p| p.worker)
+}
+
+/// The run name of any key of our layout, `None` for any other key.
+pub fn run_of(key: &str) -> Option<&str> {
+    parse(key).map(|p| p.run)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layout_is_exact() {
+        assert_eq!(transitions("default", "w1"), "socialstar/default/transitions/w1");
+        assert_eq!(transitions_all("default"), "socialstar/default/transitions/*");
+        assert_eq!(episodes("default", "w1"), "socialstar/default/episodes/w1");
+        assert_eq!(episodes_all("default"), "socialstar/default/episodes/*");
+        assert_eq!(weights_policy("default"), "socialstar/default/weights/policy");
+        assert_eq!(weights_target("default"), "socialstar/default/weights/target");
+        assert_eq!(weights_all("default"), "socialstar/default/weights/*");
+        assert_eq!(replay_sample("default"), "socialstar/default/replay/sample");
+        assert_eq!(eval("default"), "socialstar/default/eval");
+        assert_eq!(alive("default", "worker", "w1"), "socialstar/default/alive/worker/w1");
+        assert_eq!(alive_service("default", "worker"), "socialstar/default/alive/worker/*");
+        assert_eq!(alive_all("default"), "socialstar/default/alive/**");
+        assert_eq!(transitions(DEFAULT_RUN, "w1"), transitions("default", "w1"));
+    }
+
+    #[test]
+    fn every_built_key_has_its_kind() {
+        let run = "exp-3.a_b";
+        assert_eq!(kind_of(&transitions(run, "w1")), "transitions");
+        assert_eq!(kind_of(&episodes(run, "w1")), "episodes");
+        assert_eq!(kind_of(&weights_policy(run)), "weights");
+        assert_eq!(kind_of(&weights_target(run)), "weights");
+        assert_eq!(kind_of(&replay_sample(run)), "replay");
+        assert_eq!(kind_of(&eval(run)), "eval");
+        assert_eq!(kind_of(&alive(run, "learner", "0")), "alive");
+        assert_eq!(worker_of(&transitions(run, "w1")), Some("w1"));
+        assert_eq!(worker_of(&episodes(run, "w-7")), Some("w-7"));
+        assert_eq!(worker_of(&weights_policy(run)), None);
+        assert_eq!(worker_of(&alive(run, "worker", "w1")), None);
+        assert_eq!(run_of(&eval(run)), Some(run));
+        assert_eq!(run_of("elsewhere/eval"), None);
+    }
+
+    #[test]
+    fn hostile_keys_are_unknown() {
+        let long = format!("socialstar/default/transitions/{}", "w".repeat(100_000));
+        let deep = format!("socialstar/default/transitions/w1{}", "/x".repeat(10_000));
+        let hostile = [
+            "socialstar/x/../../weights/policy",
+            "socialstar/../weights/policy",
+            "socialstar/./eval",
+            "socialstar/default/transitions/*",
+            "socialstar/default/transitions/**",
+            "socialstar/default/transitions/w1/extra",
+            "socialstar/default/transitions/",
+            "socialstar/default/transitions",
+            "socialstar/default/weights/other",
+            "socialstar/default/weights/policy/",
+            "socialstar/default/eval/x",
+            "socialstar/default/alive/worker",
+            "socialstar/default/alive/worker/$*",
+            "socialstar//eval",
+            "socialstar/default/",
+            "socialstar",
+            "",
+            "/",
+            "SOCIALSTAR/default/eval",
+            "other/default/eval",
+            "socialstar/dé/eval",
+            "socialstar/default/transitions/w?1",
+            "socialstar/default/transitions/w#1",
+            long.as_str(),
+            deep.as_str(),
+        ];
+        for key in hostile {
+            let kind = kind_of(key);
+            assert_eq!(kind, "unknown", "{:?}", &key[..key.len().min(80)]);
+            assert!(KINDS.contains(&kind));
+            assert_eq!(worker_of(key), None);
+        }
+    }
+
+    #[test]
+    fn check_name_accepts_the_alphabet() {
+        assert_eq!(check_name("run", "default"), Ok(()));
+        assert_eq!(check_name("run", "A-z_0.9"), Ok(()));
+        assert_eq!(check_name("worker", &"w".repeat(64)), Ok(()));
+        assert_eq!(check_name("worker", "..."), Ok(()));
+    }
+
+    #[test]
+    fn check_name_rejects_and_says_why() {
+        for (name, problem) in [
+            ("", NameProblem::Empty),
+            ("a/b", NameProblem::BadChar { ch: '/', at: 1 }),
+            ("*", NameProblem::BadChar { ch: '*', at: 0 }),
+            ("a$", NameProblem::BadChar { ch: '$', at: 1 }),
+            ("a?", NameProblem::BadChar { ch: '?', at: 1 }),
+            ("#a", NameProblem::BadChar { ch: '#', at: 0 }),
+            ("a b", NameProblem::BadChar { ch: ' ', at: 1 }),
+            ("é", NameProblem::BadChar { ch: 'é', at: 0 }),
+            ("..", NameProblem::Dots),
+            (".", NameProblem::Dots),
+        ] {
+            let err = check_name("worker", name).err();
+            assert_eq!(err.map(|e| e.problem), Some(problem), "{name:?}");
+        }
+        let long = "w".repeat(65);
+        let err = check_name("run", &long).err();
+        assert_eq!(err.as_ref().map(|e| e.problem), Some(NameProblem::TooLong { len: 65 }));
+        let msg = err.map(|e| e.to_string()).unwrap_or_default();
+        assert!(msg.starts_with("run name \"www"), "{msg}");
+        assert!(msg.contains("65 bytes"), "{msg}");
+        let msg = check_name("worker", "a/b").err().map(|e| e.to_string()).unwrap_or_default();
+        assert_eq!(msg, "worker name \"a/b\" holds '/' at byte 1; only A-Z, a-z, 0-9, '_', '.' and '-' are allowed");
+        let huge = "x".repeat(1 << 20);
+        let shown = check_name("run", &huge).err().map(|e| e.name.len());
+        assert_eq!(shown, Some(MAX_NAME_LEN + 1));
+    }
+}

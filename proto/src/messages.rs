@@ -1,0 +1,230 @@
+//! The binary messages (SPEC §6). They travel framed by [`crate::encode`] / [`crate::decode`];
+//! every one implements [`crate::Message`].
+
+use serde::{Deserialize, Serialize};
+use socialstar_sim::env::{JointState, Outcome};
+
+/// One environment step as the learner needs it: (J_t, a_t, r_t, J_{t+1}, flags).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Transition {
+    pub state: JointState,
+    pub action: u16,
+    /// The environment's reward (unscaled).
+    pub reward: f32,
+    pub next_state: JointState,
+    /// The episode ended in success or collision.
+    pub terminated: bool,
+    /// The time limit passed.
+    pub truncated: bool,
+    /// The decision step Δt (s), for the per-step discount γ^Δt.
+    pub dt: f32,
+}
+
+impl Transition {
+    /// The discount the TD target applies to V̂(J_{t+1}): 0 when the episode ended (a timeout
+    /// counts as an end only if `timeout_terminal`), else γ^Δt.
+    pub fn discount(&self, gamma: f64, timeout_terminal: bool) -> f32 {
+        if self.terminated || (self.truncated && timeout_terminal) {
+            0.0
+        } else {
+            gamma.powf(self.dt as f64) as f32
+        }
+    }
+}
+
+/// A transition with where it came from in its worker's stream.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransitionItem {
+    /// The worker's episode counter.
+    pub episode: u64,
+    /// The decision step within the episode, from 0.
+    pub step: u32,
+    pub transition: Transition,
+}
+
+/// What a worker publishes on `keys::transitions(run, worker)`: consecutive transitions, all
+/// acted by the same policy version with the same ε, so that the learner can measure the
+/// policy lag and drop what is too stale.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TransitionBatch {
+    /// The worker id (as in the key).
+    pub worker: String,
+    /// `Weights::version` of the policy that chose the actions.
+    pub policy_version: u64,
+    /// The exploration rate ε the actions were chosen with.
+    pub epsilon: f32,
+    pub items: Vec<TransitionItem>,
+}
+
+/// What a worker publishes on `keys::episodes(run, worker)` when an episode ends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeSummary {
+    pub worker: String,
+    /// The worker's episode counter, as in `TransitionItem::episode`.
+    pub episode: u64,
+    /// How the episode ended (never `Running`, unless the worker was stopped mid-episode).
+    pub outcome: Outcome,
+    /// Σ γ^(t·Δt) r_t over the episode.
+    pub discounted_return: f64,
+    /// Σ r_t, undiscounted.
+    pub total_reward: f64,
+    /// Decision steps taken.
+    pub steps: u32,
+    /// `Weights::version` of the policy that acted (at the episode's end).
+    pub policy_version: u64,
+    /// The scenario name.
+    pub scenario: String,
+    /// The episode was acted by a demonstrator (imitation-learning warm-up), not by the policy.
+    pub demonstration: bool,
+}
+
+/// Which network a [`Weights`] message holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum WeightsKind {
+    /// The online network V̂, which the workers act with.
+    Policy,
+    /// The target network V̂′ of the TD targets.
+    Target,
+}
+
+/// A network's parameters as the learner publishes them on `keys::weights_policy(run)` or
+/// `keys::weights_target(run)`. Build one with [`Weights::new`], which computes the checksum;
+/// `decode` rejects a message whose checksum does not match its bytes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Weights {
+    pub kind: WeightsKind,
+    /// Increases with every publication of this kind; workers tag their batches with it.
+    pub version: u64,
+    /// Learner (gradient) steps done when the weights were taken.
+    pub learner_step: u64,
+    /// The global environment step count, which drives the ε schedule of the workers.
+    pub env_steps: u64,
+    /// The parameters, a safetensors file.
+    #[serde(with = "bytes")]
+    pub safetensors: Vec<u8>,
+    /// CRC32 (IEEE) of `safetensors`.
+    pub checksum: u32,
+}
+
+impl Weights {
+    /// Weights with the checksum of `safetensors` filled in.
+    pub fn new(kind: WeightsKind, version: u64, learner_step: u64, env_steps: u64, safetensors: Vec<u8>) -> Self {
+        let checksum = crc32fast::hash(&safetensors);
+        Self { kind, version, learner_step, env_steps, safetensors, checksum }
+    }
+
+    /// The CRC32 of the bytes as they are, to compare with `checksum`.
+    pub fn actual_checksum(&self) -> u32 {
+        crc32fast::hash(&self.safetensors)
+    }
+
+    /// Whether `checksum` matches the bytes.
+    pub fn verify(&self) -> bool {
+        self.actual_checksum() == self.checksum
+    }
+}
+
+/// A query on `keys::replay_sample(run)`: `n` transitions drawn uniformly from the replay
+/// memory.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SampleRequest {
+    pub n: u32,
+}
+
+/// The reply to a [`SampleRequest`]: at most `n` transitions (fewer while the memory holds
+/// fewer).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleReply {
+    pub transitions: Vec<Transition>,
+}
+
+/// `Vec<u8>` as one byte string instead of a sequence of `u8`: one copy each way, and on
+/// decode the bytes are borrowed from the input, so a forged length cannot allocate more than
+/// the input holds.
+mod bytes {
+    use serde::de::{Deserializer, Error, SeqAccess, Visitor};
+    use serde::Serializer;
+    use std::fmt;
+
+    pub fn serialize<S: Serializer>(bytes: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_bytes(bytes)
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        d.deserialize_bytes(BytesVisitor)
+    }
+
+    struct BytesVisitor;
+
+    impl<'de> Visitor<'de> for BytesVisitor {
+        type Value = Vec<u8>;
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("a byte string")
+        }
+
+        fn visit_bytes<E: Error>(self, v: &[u8]) -> Result<Vec<u8>, E> {
+            Ok(v.to_vec())
+        }
+
+        fn visit_byte_buf<E: Error>(self, v: Vec<u8>) -> Result<Vec<u8>, E> {
+            Ok(v)
+        }
+
+        // Formats without byte strings (JSON) give a sequence of numbers.
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<u8>, A::Error> {
+            let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0).min(1 << 16));
+            while let Some(b) = seq.next_element()? {
+                out.push(b);
+            }
+            Ok(out)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn transition(terminated: bool, truncated: bool) -> Transition {
+        Transition {
+            state: JointState::default(),
+            action: 3,
+            reward: -0.25,
+            next_state: JointState::default(),
+            terminated,
+            truncated,
+            dt: 0.25,
+        }
+    }
+
+    #[test]
+    fn discount_is_zero_at_the_end_else_gamma_to_dt() {
+        assert_eq!(transition(true, false).discount(0.9, false), 0.0);
+        assert_eq!(transition(false, true).discount(0.9, true), 0.0);
+        let d = transition(false, true).discount(0.9, false);
+        assert!((d - 0.9f64.powf(0.25) as f32).abs() < 1e-7, "{d}");
+        let d = transition(false, false).discount(0.9, true);
+        assert!((d - 0.9f64.powf(0.25) as f32).abs() < 1e-7, "{d}");
+    }
+
+    #[test]
+    fn weights_checksum_is_crc32_of_the_bytes() {
+        // CRC-32/ISO-HDLC check value of "123456789".
+        let w = Weights::new(WeightsKind::Policy, 1, 2, 3, b"123456789".to_vec());
+        assert_eq!(w.checksum, 0xCBF4_3926);
+        assert!(w.verify());
+        let mut bad = w.clone();
+        bad.safetensors[0] ^= 1;
+        assert!(!bad.verify());
+    }
+
+    #[test]
+    fn weights_bytes_survive_json_as_numbers() -> Result<(), serde_json::Error> {
+        let w = Weights::new(WeightsKind::Target, 1, 2, 3, vec![0, 1, 255]);
+        let json = serde_json::to_string(&w)?;
+        assert!(json.contains("\"safetensors\":[0,1,255]"), "{json}");
+        assert_eq!(serde_json::from_str::<Weights>(&json)?, w);
+        Ok(())
+    }
+}

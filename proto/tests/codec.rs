@@ -1,0 +1,300 @@
+//! The binary codec: round trips of every message, and every way a frame is refused.
+
+use proptest::collection::vec;
+use proptest::prelude::*;
+use socialstar_proto::{
+    decode, encode, encode_into, DecodeError, EpisodeSummary, Message, SampleReply, SampleRequest, Transition,
+    TransitionBatch, TransitionItem, Weights, WeightsKind, DECODE_REASONS, HEADER_LEN, SCHEMA_VERSION,
+};
+use socialstar_sim::env::{JointState, Outcome};
+
+/// Any f32 but NaN (which would not compare equal to itself), negatives, infinities and
+/// subnormals included.
+fn float() -> impl Strategy<Value = f32> {
+    use proptest::num::f32 as f;
+    f::POSITIVE | f::NEGATIVE | f::NORMAL | f::SUBNORMAL | f::ZERO | f::INFINITE
+}
+
+fn float64() -> impl Strategy<Value = f64> {
+    use proptest::num::f64 as f;
+    f::POSITIVE | f::NEGATIVE | f::NORMAL | f::SUBNORMAL | f::ZERO | f::INFINITE
+}
+
+fn name() -> impl Strategy<Value = String> {
+    "[a-z0-9-]{1,20}"
+}
+
+fn joint_state() -> impl Strategy<Value = JointState> {
+    (proptest::array::uniform6(float()), vec(proptest::array::uniform5(float()), 0..10))
+        .prop_map(|(robot, humans)| JointState { robot, humans })
+}
+
+fn transition() -> impl Strategy<Value = Transition> {
+    (joint_state(), any::<u16>(), float(), joint_state(), any::<bool>(), any::<bool>(), float()).prop_map(
+        |(state, action, reward, next_state, terminated, truncated, dt)| Transition {
+            state,
+            action,
+            reward,
+            next_state,
+            terminated,
+            truncated,
+            dt,
+        },
+    )
+}
+
+fn batch() -> impl Strategy<Value = TransitionBatch> {
+    let item = (any::<u64>(), any::<u32>(), transition()).prop_map(|(episode, step, transition)| TransitionItem {
+        episode,
+        step,
+        transition,
+    });
+    (name(), any::<u64>(), float(), vec(item, 0..8))
+        .prop_map(|(worker, policy_version, epsilon, items)| TransitionBatch { worker, policy_version, epsilon, items })
+}
+
+fn outcome() -> impl Strategy<Value = Outcome> {
+    prop_oneof![Just(Outcome::Running), Just(Outcome::Success), Just(Outcome::Collision), Just(Outcome::Timeout)]
+}
+
+fn episode() -> impl Strategy<Value = EpisodeSummary> {
+    (name(), any::<u64>(), outcome(), float64(), float64(), any::<u32>(), any::<u64>(), name(), any::<bool>()).prop_map(
+        |(
+            worker,
+            episode,
+            outcome,
+            discounted_return,
+            total_reward,
+            steps,
+            policy_version,
+            scenario,
+            demonstration,
+        )| EpisodeSummary {
+            worker,
+            episode,
+            outcome,
+            discounted_return,
+            total_reward,
+            steps,
+            policy_version,
+            scenario,
+            demonstration,
+        },
+    )
+}
+
+fn weights() -> impl Strategy<Value = Weights> {
+    (
+        prop_oneof![Just(WeightsKind::Policy), Just(WeightsKind::Target)],
+        any::<u64>(),
+        any::<u64>(),
+        any::<u64>(),
+        vec(any::<u8>(), 0..2048),
+    )
+        .prop_map(|(kind, version, learner_step, env_steps, bytes)| {
+            Weights::new(kind, version, learner_step, env_steps, bytes)
+        })
+}
+
+fn round_trip<M: Message + PartialEq + std::fmt::Debug>(msg: &M) -> Result<(), TestCaseError> {
+    let bytes = encode(msg);
+    let back: M = decode(&bytes).map_err(|e| TestCaseError::fail(e.to_string()))?;
+    prop_assert_eq!(&back, msg);
+    // A reused buffer, dirty and of any capacity, gives the same bytes.
+    let mut buf = vec![0xAA; 3];
+    encode_into(msg, &mut buf);
+    prop_assert_eq!(buf, bytes);
+    Ok(())
+}
+
+proptest! {
+    #[test]
+    fn transition_batch_round_trips(b in batch()) {
+        round_trip(&b)?;
+    }
+
+    #[test]
+    fn episode_summary_round_trips(e in episode()) {
+        round_trip(&e)?;
+    }
+
+    #[test]
+    fn weights_round_trip(w in weights()) {
+        round_trip(&w)?;
+    }
+
+    #[test]
+    fn sample_request_round_trips(n in any::<u32>()) {
+        round_trip(&SampleRequest { n })?;
+    }
+
+    #[test]
+    fn sample_reply_round_trips(transitions in vec(transition(), 0..6)) {
+        round_trip(&SampleReply { transitions })?;
+    }
+
+    /// Random bytes, and random bytes behind a valid header, are refused, never a panic.
+    #[test]
+    fn random_bytes_never_panic(bytes in vec(any::<u8>(), 0..512), kind in 1u8..=5) {
+        let mut framed = b"SSTR".to_vec();
+        framed.extend_from_slice(&SCHEMA_VERSION.to_le_bytes());
+        framed.push(kind);
+        framed.extend_from_slice(&bytes);
+        for b in [&bytes, &framed] {
+            check_reason(decode::<TransitionBatch>(b))?;
+            check_reason(decode::<EpisodeSummary>(b))?;
+            check_reason(decode::<Weights>(b))?;
+            check_reason(decode::<SampleRequest>(b))?;
+            check_reason(decode::<SampleReply>(b))?;
+        }
+    }
+
+    /// Flipping any one byte of a valid frame is refused or decodes to something, never a panic.
+    #[test]
+    fn flipped_bytes_never_panic(b in batch(), at in any::<prop::sample::Index>(), mask in 1u8..) {
+        let mut bytes = encode(&b);
+        let i = at.index(bytes.len());
+        bytes[i] ^= mask;
+        check_reason(decode::<TransitionBatch>(&bytes))?;
+    }
+}
+
+fn check_reason<M>(r: Result<M, DecodeError>) -> Result<(), TestCaseError> {
+    if let Err(e) = r {
+        prop_assert!(DECODE_REASONS.contains(&e.reason()), "{e}");
+        prop_assert!(!e.to_string().is_empty());
+    }
+    Ok(())
+}
+
+fn reason<M: std::fmt::Debug>(r: Result<M, DecodeError>) -> &'static str {
+    match r {
+        Ok(m) => panic!("decoded {m:?}"),
+        Err(e) => e.reason(),
+    }
+}
+
+fn sample_batch() -> TransitionBatch {
+    let state = |k: f32| JointState { robot: [k, -k, 0.5, -0.5, 0.3, 1.0], humans: vec![[k; 5], [-k; 5], [0.25; 5]] };
+    TransitionBatch {
+        worker: "w1".into(),
+        policy_version: 12,
+        epsilon: 0.1,
+        items: (0..4)
+            .map(|i| TransitionItem {
+                episode: 7,
+                step: i,
+                transition: Transition {
+                    state: state(i as f32),
+                    action: 40,
+                    reward: -0.01,
+                    next_state: state(i as f32 + 1.0),
+                    terminated: i == 3,
+                    truncated: false,
+                    dt: 0.25,
+                },
+            })
+            .collect(),
+    }
+}
+
+#[test]
+fn every_truncation_is_refused() {
+    let bytes = encode(&sample_batch());
+    assert_eq!(decode::<TransitionBatch>(&bytes), Ok(sample_batch()));
+    for len in 0..bytes.len() {
+        let r = decode::<TransitionBatch>(&bytes[..len]);
+        let expected = if len < HEADER_LEN { "short" } else { "malformed" };
+        assert_eq!(reason(r), expected, "prefix of {len} of {} bytes", bytes.len());
+    }
+}
+
+#[test]
+fn other_version_is_refused() {
+    let mut bytes = encode(&sample_batch());
+    for v in [0u16, SCHEMA_VERSION + 1, u16::MAX] {
+        bytes[4..6].copy_from_slice(&v.to_le_bytes());
+        let r = decode::<TransitionBatch>(&bytes);
+        assert_eq!(r, Err(DecodeError::Version { found: v }));
+    }
+}
+
+#[test]
+fn other_magic_is_refused() {
+    let mut bytes = encode(&sample_batch());
+    bytes[0] = b'X';
+    assert_eq!(reason(decode::<TransitionBatch>(&bytes)), "magic");
+    assert_eq!(reason(decode::<TransitionBatch>(b"{\"json\": true}")), "magic");
+}
+
+#[test]
+fn other_kind_is_refused() {
+    let w = encode(&Weights::new(WeightsKind::Policy, 1, 2, 3, vec![1, 2, 3]));
+    assert_eq!(
+        decode::<TransitionBatch>(&w),
+        Err(DecodeError::Kind { found: Weights::KIND, expected: TransitionBatch::KIND })
+    );
+    let b = encode(&sample_batch());
+    assert_eq!(reason(decode::<Weights>(&b)), "kind");
+    assert_eq!(reason(decode::<SampleReply>(&encode(&SampleRequest { n: 3 }))), "kind");
+}
+
+#[test]
+fn trailing_bytes_are_refused() {
+    let mut bytes = encode(&sample_batch());
+    bytes.push(0);
+    assert_eq!(decode::<TransitionBatch>(&bytes), Err(DecodeError::Trailing { extra: 1 }));
+    let mut bytes = encode(&SampleRequest { n: 1 });
+    bytes.extend_from_slice(&encode(&SampleRequest { n: 2 }));
+    assert_eq!(reason(decode::<SampleRequest>(&bytes)), "trailing");
+}
+
+#[test]
+fn corrupt_weights_fail_the_checksum() {
+    let bytes: Vec<u8> = (0..4096u32).map(|i| (i * 31 % 251) as u8).collect();
+    let w = Weights::new(WeightsKind::Target, 3, 100, 5000, bytes);
+    let mut frame = encode(&w);
+    assert_eq!(decode::<Weights>(&frame).as_ref(), Ok(&w));
+    let start = frame.windows(w.safetensors.len()).position(|s| s == w.safetensors.as_slice());
+    let at = start.unwrap_or(0) + 100;
+    assert!(start.is_some());
+    frame[at] ^= 0x40;
+    let err = decode::<Weights>(&frame).err();
+    assert!(matches!(err, Some(DecodeError::Checksum { expected, .. }) if expected == w.checksum), "{err:?}");
+    assert_eq!(err.map(|e| e.reason()), Some("checksum"));
+
+    // A message built with a wrong checksum is refused too.
+    let mut forged = w.clone();
+    forged.checksum ^= 1;
+    assert_eq!(reason(decode::<Weights>(&encode(&forged))), "checksum");
+}
+
+#[test]
+fn garbage_payload_is_malformed() {
+    let mut bytes = encode(&SampleReply { transitions: Vec::new() });
+    bytes.truncate(HEADER_LEN);
+    bytes.extend_from_slice(&[0xff; 16]);
+    assert_eq!(reason(decode::<SampleReply>(&bytes)), "malformed");
+    // A bool that is neither 0 nor 1.
+    let mut bytes = encode(&sample_batch());
+    let last_item_terminated = bytes.len() - 4 - 2;
+    assert_eq!(bytes[last_item_terminated], 1);
+    bytes[last_item_terminated] = 2;
+    assert_eq!(reason(decode::<TransitionBatch>(&bytes)), "malformed");
+}
+
+#[test]
+fn every_reason_has_a_label() {
+    let errors = [
+        DecodeError::Short { len: 0 },
+        DecodeError::Magic { found: *b"XXXX" },
+        DecodeError::Version { found: 9 },
+        DecodeError::Kind { found: 1, expected: 2 },
+        DecodeError::Malformed { detail: "x".into() },
+        DecodeError::Trailing { extra: 1 },
+        DecodeError::Checksum { expected: 1, actual: 2 },
+        DecodeError::TooLarge { len: usize::MAX },
+    ];
+    let labels: Vec<&str> = errors.iter().map(DecodeError::reason).collect();
+    assert_eq!(labels, DECODE_REASONS);
+}
