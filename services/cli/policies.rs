@@ -58,5 +58,6 @@ pub fn load_learned(name: &str, path: &Path, cfg: &Config) -> Result<ValuePolicy
     if record.policy != name {
         bail!("checkpoint {} is a `{}` model, not `{name}`", path.display(), record.policy);
     }
-    Ok(ValuePolicy::new(name, network, record.actions, cfg.env.observed_humans, cfg.agent.dqn.reward_scale))
+    ValuePolicy::from_network(name, &network, record.actions, cfg.env.observed_humans, cfg.agent.dqn.reward_scale)
+        .with_context(|| format!("reading the weights of {}", path.display()))
 }

@@ -39,7 +39,7 @@ fn decision(c: &mut Criterion) {
     for (kin, kinematics) in [("holonomic", Kinematics::Holonomic), ("unicycle", Kinematics::Unicycle)] {
         let env = env(kin);
         let net = Network::new(&NetworkConfig::default(), &Device::Cpu, 0).unwrap();
-        let mut policy = ValuePolicy::new("bench", net, ActionConfig::default(), 7, 0.01);
+        let mut policy = ValuePolicy::from_network("bench", &net, ActionConfig::default(), 7, 0.01).unwrap();
         let n_actions = ActionSet::new(kinematics, &ActionConfig::default()).len();
         group.bench_function(format!("{kin}_{n_actions}_actions"), |b| {
             b.iter(|| black_box(policy.select(env.observation(), env.world())))

@@ -7,6 +7,7 @@
 pub mod actions;
 pub mod checkpoint;
 pub mod dqn;
+pub mod fastnet;
 pub mod features;
 pub mod lookahead;
 pub mod model;

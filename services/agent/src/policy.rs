@@ -4,8 +4,8 @@
 
 use crate::actions::{ActionConfig, ActionSet};
 use crate::dqn::Network;
+use crate::fastnet::{FastNet, Workspace};
 use crate::lookahead::Lookahead;
-use candle_core::Device;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
 use socialstar_sim::env::{stream_rng, Frame, Observation, Stream, World};
@@ -13,10 +13,12 @@ use socialstar_sim::policy::Policy;
 use socialstar_sim::robot::Action;
 use socialstar_sim::scenario::Kinematics;
 
-/// The value-based policy of Social A*.
+/// The value-based policy of Social A*. It scores with [`FastNet`], the allocation-free CPU
+/// forward pass (the candle network is the reference it is tested against).
 pub struct ValuePolicy {
     name: String,
-    pub network: Network,
+    net: FastNet,
+    workspace: Workspace,
     actions: ActionConfig,
     sets: Vec<ActionSet>,
     lookahead: Lookahead,
@@ -25,17 +27,28 @@ pub struct ValuePolicy {
     /// Probability of a random action.
     pub epsilon: f64,
     rng: ChaCha8Rng,
-    device: Device,
 }
 
 impl ValuePolicy {
-    /// A policy named `name` over `network`, with `slots` observed pedestrians.
-    pub fn new(name: &str, network: Network, actions: ActionConfig, slots: usize, reward_scale: f64) -> Self {
+    /// A policy named `name` with the weights of `network`, observing `slots` pedestrians.
+    pub fn from_network(
+        name: &str,
+        network: &Network,
+        actions: ActionConfig,
+        slots: usize,
+        reward_scale: f64,
+    ) -> candle_core::Result<Self> {
+        Ok(Self::new(name, FastNet::from_network(network)?, actions, slots, reward_scale))
+    }
+
+    /// A policy named `name` over `net`, observing `slots` pedestrians.
+    pub fn new(name: &str, net: FastNet, actions: ActionConfig, slots: usize, reward_scale: f64) -> Self {
         let sets =
             vec![ActionSet::new(Kinematics::Unicycle, &actions), ActionSet::new(Kinematics::Holonomic, &actions)];
         Self {
             name: name.to_string(),
-            network,
+            net,
+            workspace: Workspace::new(),
             actions,
             sets,
             lookahead: Lookahead::new(slots),
@@ -43,8 +56,26 @@ impl ValuePolicy {
             reward_scale,
             epsilon: 0.0,
             rng: stream_rng(0, Stream::Exploration),
-            device: Device::Cpu,
         }
+    }
+
+    /// The weights the policy acts with.
+    pub fn net(&self) -> &FastNet {
+        &self.net
+    }
+
+    /// Replaces the weights (same architecture; no allocation).
+    pub fn set_weights(&mut self, net: &FastNet) {
+        self.net.copy_from(net);
+    }
+
+    /// V of every state of `batch` (empty on a malformed batch).
+    pub fn values(&mut self, batch: &crate::features::StateBatch) -> Vec<f32> {
+        let mut out = Vec::new();
+        if self.net.forward(batch, &mut self.workspace, &mut out).is_err() {
+            out.clear();
+        }
+        out
     }
 
     /// The action configuration.
@@ -78,10 +109,9 @@ impl ValuePolicy {
             return (i, set.action(i, obs.v_pref, axis));
         }
         self.lookahead.expand(obs, world, set);
-        self.values.clear();
-        match self.network.net.values(&self.lookahead.batch, &self.device).and_then(|t| t.to_vec1::<f32>()) {
-            Ok(v) => self.values.extend(v),
-            Err(_) => self.values.resize(set.len(), 0.0),
+        if self.net.forward(&self.lookahead.batch, &mut self.workspace, &mut self.values).is_err() {
+            self.values.clear();
+            self.values.resize(set.len(), 0.0);
         }
         let i = self.lookahead.best(&self.values, self.reward_scale, world.step_discount());
         (i, set.action(i, obs.v_pref, axis))

@@ -1,38 +1,10 @@
-//! Transitions and the replay memory: a capacity-bounded ring with uniform sampling, stored as
+//! Transitions (the wire type of `socialstar-proto`) and the replay memory: a capacity-bounded ring with uniform sampling, stored as
 //! flat arrays so that inserting and sampling allocate nothing.
 
 use crate::features::{StateBatch, HUMAN_DIM, ROBOT_DIM};
 use rand::Rng;
-use serde::{Deserialize, Serialize};
+pub use socialstar_proto::Transition;
 use socialstar_sim::env::JointState;
-
-/// One environment step as the learner needs it: (J_t, a_t, r_t, J_{t+1}, flags).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Transition {
-    pub state: JointState,
-    pub action: u16,
-    /// The environment's reward (unscaled).
-    pub reward: f32,
-    pub next_state: JointState,
-    /// The episode ended in success or collision.
-    pub terminated: bool,
-    /// The time limit passed.
-    pub truncated: bool,
-    /// The decision step Δt (s), for the per-step discount γ^Δt.
-    pub dt: f32,
-}
-
-impl Transition {
-    /// The discount the TD target applies to V̂(J_{t+1}): 0 when the episode ended (a timeout
-    /// counts as an end only if `timeout_terminal`), else γ^Δt.
-    pub fn discount(&self, gamma: f64, timeout_terminal: bool) -> f32 {
-        if self.terminated || (self.truncated && timeout_terminal) {
-            0.0
-        } else {
-            gamma.powf(self.dt as f64) as f32
-        }
-    }
-}
 
 /// A sampled minibatch: J_t, J_{t+1}, rewards and discounts.
 #[derive(Debug, Clone)]

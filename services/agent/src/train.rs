@@ -4,7 +4,8 @@
 
 use crate::actions::ActionConfig;
 use crate::checkpoint::{self, CheckpointError, CheckpointRecord};
-use crate::dqn::{DqnConfig, Learner, Network};
+use crate::dqn::{DqnConfig, Network};
+use crate::fastnet::{FastNet, FastTrainer, TrainerConfig};
 use crate::model::NetworkConfig;
 use crate::policy::ValuePolicy;
 use crate::procedural::{self, ProceduralConfig};
@@ -298,11 +299,12 @@ pub fn train(
     let device = Device::Cpu;
     let t = &cfg.train;
     let n = env_cfg.observed_humans;
-    // Weight initialisation follows the run's seed.
-    let mut learner = Learner::new(&cfg.network, cfg.dqn, &device, t.seed)?;
-    let mut acting = Network::new(&cfg.network, &device, t.seed)?;
-    acting.copy_from(&learner.online)?;
-    let mut policy = ValuePolicy::new(policy_name, acting, cfg.actions.clone(), n, cfg.dqn.reward_scale);
+    // Weight initialisation follows the run's seed. The candle network holds the weights for
+    // checkpoints; updates run on the FastNet trainer (tested equal to the candle learner).
+    let save_net = Network::new(&cfg.network, &device, t.seed)?;
+    let mut learner = FastTrainer::new(FastNet::from_network(&save_net)?, TrainerConfig::from(&cfg.dqn));
+    let mut policy =
+        ValuePolicy::new(policy_name, learner.online().clone(), cfg.actions.clone(), n, cfg.dqn.reward_scale);
     let mut replay = ReplayMemory::new(cfg.dqn.replay_capacity, n);
     let mut batch = TransitionBatch::new(n);
     let mut sample_rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5a3b_1e00);
@@ -319,19 +321,20 @@ pub fn train(
     let (mut js, mut js_next) = (JointState::default(), JointState::default());
     let (mut env_steps, mut update_credit, mut loss_avg) = (0u64, 0.0f64, 0.0f64);
     let mut best: Option<(Validation, PathBuf)> = None;
-    let record = |learner: &Learner, episodes: u64, env_steps: u64, evaluation: serde_json::Value| CheckpointRecord {
-        policy: policy_name.to_string(),
-        network: cfg.network.clone(),
-        actions: cfg.actions.clone(),
-        git_commit: git_commit.clone(),
-        config: serde_json::json!({ "agent": cfg, "env": env_cfg }),
-        seed: t.seed,
-        env_steps,
-        episodes,
-        updates: learner.updates(),
-        wall_time_s: started.elapsed().as_secs_f64(),
-        evaluation,
-    };
+    let record =
+        |learner: &FastTrainer, episodes: u64, env_steps: u64, evaluation: serde_json::Value| CheckpointRecord {
+            policy: policy_name.to_string(),
+            network: cfg.network.clone(),
+            actions: cfg.actions.clone(),
+            git_commit: git_commit.clone(),
+            config: serde_json::json!({ "agent": cfg, "env": env_cfg }),
+            seed: t.seed,
+            env_steps,
+            episodes,
+            updates: learner.updates(),
+            wall_time_s: started.elapsed().as_secs_f64(),
+            evaluation,
+        };
     let mut episodes = 0u64;
     while episodes < t.episodes {
         if t.max_wall_time_s > 0.0 && started.elapsed().as_secs_f64() > t.max_wall_time_s {
@@ -383,7 +386,7 @@ pub fn train(
                     }
                     loss_avg = if learner.updates() == 1 { loss } else { 0.99 * loss_avg + 0.01 * loss };
                     if learner.updates() % t.policy_sync.max(1) == 0 {
-                        policy.network.copy_from(&learner.online)?;
+                        policy.set_weights(learner.online());
                     }
                 }
             }
@@ -413,22 +416,21 @@ pub fn train(
         }
         let validate_now = (t.validate_every > 0 && episodes % t.validate_every == 0) || episodes == t.episodes;
         if validate_now && learner.updates() > 0 {
-            policy.network.copy_from(&learner.online)?;
+            policy.set_weights(learner.online());
             let v = validation.run(&mut policy)?;
             if best.as_ref().is_none_or(|(b, _)| v.score() > b.score()) {
                 let path = out_dir.join("best.safetensors");
-                checkpoint::save(
-                    &path,
-                    &policy.network,
-                    &record(&learner, episodes, env_steps, serde_json::json!({ "validation": v })),
-                )?;
+                learner.online().write_into(&save_net)?;
+                let rec = record(&learner, episodes, env_steps, serde_json::json!({ "validation": v }));
+                checkpoint::save(&path, &save_net, &rec)?;
                 best = Some((v, path));
             }
         }
     }
     log.flush().map_err(|e| TrainError::Log { path: log_path.clone(), message: e.to_string() })?;
     let final_path = out_dir.join("final.safetensors");
-    checkpoint::save(&final_path, &learner.online, &record(&learner, episodes, env_steps, serde_json::Value::Null))?;
+    learner.online().write_into(&save_net)?;
+    checkpoint::save(&final_path, &save_net, &record(&learner, episodes, env_steps, serde_json::Value::Null))?;
     Ok(TrainSummary {
         episodes,
         env_steps,

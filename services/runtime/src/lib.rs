@@ -1,0 +1,44 @@
+//! The shared service runtime of socialstar: everything a service needs around its own logic.
+//!
+//! Every service (`router`, `replay`, `learner`, `worker`, `evaluator`) is a library with
+//! `async fn run(cfg, session, shutdown)` plus a thin `main` (STYLE.md habit 1). This crate is
+//! the glue that those `main`s and the in-process cluster (`socialstar train`) share:
+//!
+//! - [`ZenohArgs`] / [`ServiceArgs`] — the flags of SPEC §4 (`[--config FILE] [--run NAME]
+//!   [--id ID] [--connect EP]... [--listen EP]... [--metrics ADDR]`), one struct flattened into
+//!   every binary, as zenoh's own examples do with their `CommonArgs`.
+//! - [`zenoh_config`] / [`open_session`] — flags → validated [`zenoh::Config`] → session.
+//!   Multicast scouting is off whenever `--connect` is given.
+//! - [`service_id`] — `--id`, else the Zenoh session id, so identical workers never collide.
+//! - [`load_toml`] — defaults → TOML file (or the embedded default), errors that name the file
+//!   and the key.
+//! - [`init_tracing`] — `tracing` to stderr, filtered by `RUST_LOG` (default `info,zenoh=warn`).
+//! - [`serve_metrics`] / [`MetricsServer`] — Prometheus text on `GET /metrics`, `GET /healthz`.
+//! - [`shutdown_signal`], [`ShutdownTrigger`] / [`ShutdownListener`] — one process can stop many
+//!   services, and tests pass their own shutdown.
+//!
+//! Architecture invariant: only this crate and the services know about zenoh, tokio and HTTP;
+//! `sim` and `agent` stay synchronous libraries. Key expressions are *not* built here: they come
+//! from `socialstar-proto`.
+
+mod args;
+mod config;
+mod metrics;
+mod net;
+mod shutdown;
+mod telemetry;
+
+pub use args::{service_id, validate_name, NameError, ServiceArgs, DEFAULT_RUN, MAX_NAME_LEN};
+pub use config::load_toml;
+pub use metrics::{register, rejected_messages, serve_metrics, MetricsServer, REJECTED_MESSAGES};
+pub use net::{
+    listening_endpoints, open_session, reliable_publisher, validate_endpoint, zenoh_config, Mode, ZenohArgs,
+    SUPPORTED_PROTOCOLS,
+};
+pub use shutdown::{shutdown_channel, shutdown_signal, ShutdownListener, ShutdownTrigger};
+pub use telemetry::{init_tracing, DEFAULT_LOG_FILTER};
+
+/// Re-exported so services name the exact versions this crate was built against.
+pub use prometheus;
+/// Re-exported so services name the exact versions this crate was built against.
+pub use zenoh;

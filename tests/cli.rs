@@ -1,0 +1,141 @@
+//! End-to-end tests of the `socialstar` binary: the eval command's outputs and its errors.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn socialstar(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_socialstar")).args(args).output().expect("run socialstar")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+#[test]
+fn eval_writes_every_metrics_key_and_a_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("s4");
+    let scenario = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/paper_s4.toml");
+    let o = socialstar(&[
+        "eval",
+        "--scenario",
+        scenario,
+        "--policy",
+        "astar-follow",
+        "--episodes",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    for key in [
+        "scenario",
+        "policy",
+        "episodes",
+        "seed",
+        "success_rate",
+        "collision_rate",
+        "timeout_rate",
+        "nav_time_s",
+        "path_length_m",
+        "min_distance_m",
+        "min_center_distance_m",
+        "discomfort_frequency",
+        "discounted_return",
+        "per_episode",
+    ] {
+        assert!(m.get(key).is_some(), "metrics.json lacks `{key}`");
+    }
+    assert_eq!(m["scenario"], "paper_s4");
+    assert_eq!(m["episodes"], 5);
+    let rates = ["success_rate", "collision_rate", "timeout_rate"].map(|k| m[k].as_f64().unwrap());
+    assert!((rates.iter().sum::<f64>() - 1.0).abs() < 1e-9);
+    let per = m["per_episode"].as_array().unwrap();
+    assert_eq!(per.len(), 5);
+    for (i, e) in per.iter().enumerate() {
+        assert_eq!(e["seed"], i as u64);
+        for key in ["outcome", "nav_time_s", "path_length_m", "min_distance_m", "steps"] {
+            assert!(e.get(key).is_some(), "per_episode lacks `{key}`");
+        }
+        // A figure with no defined value is null, never a made-up 0.
+        if e["outcome"] != "success" {
+            assert!(e["nav_time_s"].is_null());
+        }
+    }
+    let svg = std::fs::read_to_string(out.join("trajectories.svg")).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("goal") && svg.contains("seed 0"));
+}
+
+#[test]
+fn a_shipped_scenario_name_works_from_any_directory() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_socialstar"))
+        .current_dir(dir.path())
+        .args(["eval", "--scenario", "circle_crossing", "--policy", "orca", "--episodes", "2", "--out", "here"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(Path::new(&dir.path().join("here/metrics.json")).is_file());
+}
+
+#[test]
+fn bad_input_is_refused_with_a_message_that_names_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (vec!["--scenario".into(), "no_such.toml".into(), "--policy".into(), "orca".into()], "no_such.toml"),
+        (
+            vec!["--scenario".into(), "paper_s1".into(), "--policy".into(), "teleport".into()],
+            "unknown policy `teleport`",
+        ),
+        (vec!["--scenario".into(), "paper_s1".into(), "--policy".into(), "iarl".into()], "not built yet"),
+        (
+            vec![
+                "--scenario".into(),
+                "paper_s1".into(),
+                "--policy".into(),
+                "orca".into(),
+                "--checkpoint".into(),
+                "x.safetensors".into(),
+            ],
+            "takes no checkpoint",
+        ),
+        (
+            vec![
+                "--scenario".into(),
+                "paper_s1".into(),
+                "--policy".into(),
+                "social-astar".into(),
+                "--checkpoint".into(),
+                "missing.safetensors".into(),
+            ],
+            "missing",
+        ),
+    ];
+    for (args, expected) in cases {
+        let mut full = vec!["eval".to_string()];
+        full.extend(args);
+        full.extend(["--out".to_string(), dir.path().join("o").display().to_string()]);
+        let refs: Vec<&str> = full.iter().map(|s| s.as_str()).collect();
+        let o = socialstar(&refs);
+        assert!(!o.status.success(), "{full:?} should fail");
+        assert!(stderr(&o).contains(expected), "{full:?}: {}", stderr(&o));
+        assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
+    }
+    // A scenario file with an unknown key: the file and the key are named.
+    let bad = dir.path().join("bad.toml");
+    let text =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/scenarios/paper_s1.toml")).unwrap();
+    std::fs::write(&bad, text.replace("time_limit", "time_limimt")).unwrap();
+    let o = socialstar(&["eval", "--scenario", bad.to_str().unwrap(), "--policy", "orca"]);
+    assert!(!o.status.success());
+    let e = stderr(&o);
+    assert!(e.contains("bad.toml") && e.contains("time_limimt"), "{e}");
+    // A config file with an unknown key.
+    let cfg = dir.path().join("cfg.toml");
+    std::fs::write(&cfg, "[env]\nlookahed = 2.0\n").unwrap();
+    let o = socialstar(&["eval", "--scenario", "paper_s1", "--policy", "orca", "--config", cfg.to_str().unwrap()]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("cfg.toml") && stderr(&o).contains("lookahed"), "{}", stderr(&o));
+}
