@@ -21,12 +21,11 @@ pub enum Loss {
     Huber,
 }
 
-/// Learning constants (SPEC §2; Table 1 where it gives them).
+/// Learning constants (SPEC §2; Table 1 where it gives them). γ is the environment's
+/// (`env.gamma`): one per-step discount γ^Δt serves the lookahead, the targets and the returns.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DqnConfig {
-    /// γ (Table 1: 0.99); the per-step discount is γ^Δt.
-    pub gamma: f64,
     /// Adam learning rate (Table 1: 1e-4).
     pub learning_rate: f64,
     /// Minibatch size (Table 1: 64).
@@ -48,7 +47,6 @@ pub struct DqnConfig {
 impl Default for DqnConfig {
     fn default() -> Self {
         Self {
-            gamma: 0.99,
             learning_rate: 1e-4,
             batch_size: 64,
             replay_capacity: 50_000,
@@ -64,9 +62,6 @@ impl Default for DqnConfig {
 impl DqnConfig {
     /// Checks ranges; the message names the key.
     pub fn validate(&self) -> std::result::Result<(), String> {
-        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(format!("`dqn.gamma` must be in (0, 1], got {}", self.gamma));
-        }
         if !(self.learning_rate.is_finite() && self.learning_rate > 0.0) {
             return Err(format!("`dqn.learning_rate` must be > 0, got {}", self.learning_rate));
         }

@@ -371,7 +371,7 @@ pub fn train(
                     truncated: step.truncated,
                     dt: env.world().dt as f32,
                 },
-                cfg.dqn.gamma,
+                env_cfg.gamma,
                 cfg.dqn.timeout_terminal,
             );
             env_steps += 1;

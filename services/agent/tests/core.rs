@@ -150,8 +150,8 @@ fn td_targets_by_hand() {
     let cfg = DqnConfig { reward_scale: 0.01, ..DqnConfig::default() };
     let learner = Learner::new(&NetworkConfig::default(), cfg, &Device::Cpu, 3).unwrap();
     let mut batch = TransitionBatch::new(7);
-    batch.push(&transition(1500.0, true), cfg.gamma, cfg.timeout_terminal);
-    batch.push(&transition(-20.0, false), cfg.gamma, cfg.timeout_terminal);
+    batch.push(&transition(1500.0, true), 0.99, cfg.timeout_terminal);
+    batch.push(&transition(-20.0, false), 0.99, cfg.timeout_terminal);
     let y = learner.targets(&batch).unwrap().to_vec1::<f32>().unwrap();
     // Terminal: y = r · scale = 15.
     assert!((y[0] - 15.0).abs() < 1e-5, "{}", y[0]);
@@ -167,7 +167,7 @@ fn target_network_changes_only_at_its_reset() {
     let mut learner = Learner::new(&NetworkConfig::default(), cfg, &Device::Cpu, 5).unwrap();
     let mut batch = TransitionBatch::new(7);
     for k in 0..16 {
-        batch.push(&transition(k as f32, k % 2 == 0), cfg.gamma, true);
+        batch.push(&transition(k as f32, k % 2 == 0), 0.99, true);
     }
     let probe = batch.states.clone();
     let t0 = values(&learner.target, &probe);
@@ -229,7 +229,7 @@ fn gradients_stay_finite_with_empty_crowds() {
     let empty = Transition { state: state(&[]), next_state: state(&[]), ..transition(1.0, false) };
     let end = transition(-1.0, true);
     for k in 0..8 {
-        batch.push(if k % 2 == 0 { &empty } else { &end }, cfg.gamma, true);
+        batch.push(if k % 2 == 0 { &empty } else { &end }, 0.99, true);
     }
     for _ in 0..5 {
         assert!(learner.update(&batch).unwrap().is_finite());

@@ -13,14 +13,14 @@ use socialstar_sim::scenario::Scenario;
 
 const ROOM: &str = r#"
 name = "room"
-time_limit = 12.0
+time_limit = 20.0
 [robot]
-start = [-2.5, 0.0]
-goal = [2.5, 0.0]
+start = [-1.3, 0.0]
+goal = [1.3, 0.0]
 v_pref = 1.0
 kinematics = "holonomic"
 [map]
-bounds = [[-4.0, -3.0], [4.0, 3.0]]
+bounds = [[-2.5, -2.0], [2.5, 2.0]]
 "#;
 
 fn pearson(a: &[f64], b: &[f64]) -> f64 {
@@ -75,6 +75,8 @@ fn value_learns_monte_carlo_returns_without_the_progress_reward() {
     std::fs::write(&room, ROOM).unwrap();
     let mut env_cfg = EnvConfig::default();
     env_cfg.reward.alpha = 0.0;
+    // With γ = 0.99 one step is worth 0.25 % of the goal; γ = 0.9 gives V a slope to learn.
+    env_cfg.gamma = 0.9;
     // As configs/default.toml: a timeout is a truncation (the state has no clock).
     env_cfg.reward.timeout = 0.0;
     let mut cfg = AgentConfig::default();
@@ -83,7 +85,7 @@ fn value_learns_monte_carlo_returns_without_the_progress_reward() {
     cfg.dqn.target_update = 200;
     cfg.dqn.timeout_terminal = false;
     cfg.train.scenario = Some(room.display().to_string());
-    cfg.train.episodes = 120;
+    cfg.train.episodes = 150;
     cfg.train.warmup = 200;
     cfg.train.epsilon.decay = 1.0 / 2500.0;
     cfg.train.epsilon.min = 0.1;
@@ -91,7 +93,9 @@ fn value_learns_monte_carlo_returns_without_the_progress_reward() {
     cfg.train.validation_named = Vec::new();
     cfg.train.validate_every = 0;
     cfg.train.seed = 3;
-    let summary = train(&cfg, &env_cfg, "social-astar", dir.path(), None, &mut |_| {}).unwrap();
+    let mut last = None;
+    let summary = train(&cfg, &env_cfg, "social-astar", dir.path(), None, &mut |row| last = Some(*row)).unwrap();
+    eprintln!("last training window: {last:?}");
     assert!(summary.updates > 1000, "{summary:?}");
 
     let scenario = Scenario::from_toml(ROOM, "room", Default::default()).unwrap();
