@@ -68,3 +68,4 @@ pub use keys::{check_name, KeyError};
 pub use messages::{
     EpisodeSummary, SampleReply, SampleRequest, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind,
 };
+pub use socialstar_sim::env::{JointState, Outcome};

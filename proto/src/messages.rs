@@ -131,11 +131,16 @@ pub struct SampleRequest {
     pub n: u32,
 }
 
-/// The reply to a [`SampleRequest`]: at most `n` transitions (fewer while the memory holds
-/// fewer).
+/// The reply to a [`SampleRequest`]: `n` transitions, or none while the memory is below its
+/// minimum size or the samples-per-insert limiter holds the learner back.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SampleReply {
     pub transitions: Vec<Transition>,
+    /// The policy version that acted, per transition (for the learner's policy-lag measure).
+    pub policy_versions: Vec<u64>,
+    /// Transitions the replay has accepted since it started: the global environment step
+    /// count that drives the ε schedule.
+    pub inserted_total: u64,
 }
 
 /// `Vec<u8>` as one byte string instead of a sequence of `u8`: one copy each way, and on

@@ -129,8 +129,9 @@ proptest! {
     }
 
     #[test]
-    fn sample_reply_round_trips(transitions in vec(transition(), 0..6)) {
-        round_trip(&SampleReply { transitions })?;
+    fn sample_reply_round_trips(transitions in vec(transition(), 0..6), inserted_total in any::<u64>()) {
+        let policy_versions = (0..transitions.len() as u64).collect();
+        round_trip(&SampleReply { transitions, policy_versions, inserted_total })?;
     }
 
     /// Random bytes, and random bytes behind a valid header, are refused, never a panic.
@@ -271,7 +272,7 @@ fn corrupt_weights_fail_the_checksum() {
 
 #[test]
 fn garbage_payload_is_malformed() {
-    let mut bytes = encode(&SampleReply { transitions: Vec::new() });
+    let mut bytes = encode(&SampleReply { transitions: Vec::new(), policy_versions: Vec::new(), inserted_total: 0 });
     bytes.truncate(HEADER_LEN);
     bytes.extend_from_slice(&[0xff; 16]);
     assert_eq!(reason(decode::<SampleReply>(&bytes)), "malformed");

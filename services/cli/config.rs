@@ -18,6 +18,18 @@ pub struct Config {
     pub env: EnvConfig,
     /// The learning core: network, actions, DDQN and the training run.
     pub agent: AgentConfig,
+    /// The Zenoh services' own settings.
+    pub cluster: ClusterConfig,
+}
+
+/// `[cluster.*]`: each service's settings.
+#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClusterConfig {
+    pub worker: socialstar_worker::WorkerSettings,
+    pub replay: socialstar_replay::ReplaySettings,
+    pub learner: socialstar_learner::LearnerSettings,
+    pub evaluator: socialstar_evaluator::EvaluatorSettings,
 }
 
 impl Config {

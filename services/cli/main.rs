@@ -1,10 +1,13 @@
 //! The `socialstar` command line: parses flags into typed configuration and calls the
 //! libraries. Errors are printed with their full context chain and exit non-zero.
 
+mod cluster;
 mod config;
 mod eval;
 mod policies;
+mod query;
 mod train;
+mod train_cluster;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -23,20 +26,20 @@ enum Command {
     Train(train::TrainArgs),
     /// Run a policy on a scenario; write metrics.json and trajectories.svg.
     Eval(eval::EvalArgs),
+    /// Ask a running evaluator over Zenoh and print its JSON reply.
+    Query(query::QueryArgs),
+    #[command(flatten)]
+    Service(cluster::Service),
 }
 
 fn main() -> ExitCode {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    socialstar_runtime::init_tracing();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
+        Command::Query(args) => query::run(args),
+        Command::Service(s) => cluster::run(s),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

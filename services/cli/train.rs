@@ -1,8 +1,10 @@
 //! `socialstar train`: trains Social A* and writes checkpoints, train_log.csv, the reward
 //! curve and a final evaluation under `--out`.
 //!
-//! This version runs the single-process loop of the agent library (environments, learner and
-//! replay in one thread); the Zenoh cluster distributes the same parts.
+//! By default the whole cluster runs in this process over Zenoh: an in-process router on a
+//! loopback port, the replay, the learner, `--workers` workers and the evaluator, each with its
+//! own session. `--single-process` runs the agent library's loop instead (one thread, exactly
+//! reproducible for a seed).
 
 use crate::config::Config;
 use crate::policies::load_learned;
@@ -37,6 +39,12 @@ pub struct TrainArgs {
     /// Episodes of the final evaluation on circle_crossing (test seeds 0, 1, …).
     #[arg(long, default_value_t = 500)]
     eval_episodes: usize,
+    /// Simulator workers of the in-process cluster [default: the number of cores].
+    #[arg(long)]
+    workers: Option<usize>,
+    /// Run the single-threaded training loop instead of the cluster.
+    #[arg(long)]
+    single_process: bool,
 }
 
 /// The commit the binary runs from, if this is a git checkout.
@@ -81,20 +89,23 @@ pub fn run(args: TrainArgs) -> Result<()> {
             row.env_steps as f64 / started.elapsed().as_secs_f64().max(1e-9)
         ));
     };
-    let summary =
-        train(&cfg.agent, &cfg.env, "social-astar", out, git_commit(), &mut on_episode).context("training")?;
+    let chosen = if args.single_process {
+        let summary =
+            train(&cfg.agent, &cfg.env, "social-astar", out, git_commit(), &mut on_episode).context("training")?;
+        eprintln!(
+            "trained {} episodes, {} steps, {} updates in {:.0} s",
+            summary.episodes, summary.env_steps, summary.updates, summary.wall_time_s
+        );
+        summary.best_checkpoint.clone().unwrap_or_else(|| summary.final_checkpoint.clone())
+    } else {
+        let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+        anyhow::ensure!((1..=256).contains(&workers), "--workers must be in 1..=256, got {workers}");
+        crate::train_cluster::run(&cfg, workers, out, &mut on_episode)?
+    };
     bar.finish();
     let log = out.join("train_log.csv");
     reward_curve(&log, &out.join("reward_curve.svg"))?;
-    let chosen = summary.best_checkpoint.clone().unwrap_or_else(|| summary.final_checkpoint.clone());
-    eprintln!(
-        "trained {} episodes, {} steps, {} updates in {:.0} s; evaluating {} on circle_crossing",
-        summary.episodes,
-        summary.env_steps,
-        summary.updates,
-        summary.wall_time_s,
-        chosen.display()
-    );
+    eprintln!("evaluating {} on circle_crossing", chosen.display());
     let metrics = final_evaluation(&chosen, &cfg, args.eval_episodes, &out.join("eval"))?;
     let mut record = checkpoint::load_record(&chosen)?;
     record.evaluation = serde_json::json!({

@@ -13,5 +13,6 @@ pub mod lookahead;
 pub mod model;
 pub mod policy;
 pub mod procedural;
+pub mod registry;
 pub mod replay;
 pub mod train;

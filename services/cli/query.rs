@@ -1,0 +1,81 @@
+//! `socialstar query --connect EP eval ...`: asks a running evaluator and prints its reply.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Subcommand};
+use socialstar_proto::{keys, EvalRequest};
+use socialstar_runtime::ZenohArgs;
+use std::time::Duration;
+
+#[derive(Debug, Args)]
+pub struct QueryArgs {
+    #[command(flatten)]
+    zenoh: ZenohArgs,
+    /// The run whose evaluator to ask.
+    #[arg(long, default_value = "default")]
+    run: String,
+    /// Seconds to wait for the answer.
+    #[arg(long, default_value_t = 300.0)]
+    timeout: f64,
+    #[command(subcommand)]
+    what: What,
+}
+
+#[derive(Debug, Subcommand)]
+enum What {
+    /// Evaluate a policy on a scenario (reply: metrics.json).
+    Eval {
+        /// A shipped scenario's name, or a TOML file whose text is sent.
+        #[arg(long)]
+        scenario: String,
+        #[arg(long)]
+        policy: String,
+        #[arg(long, default_value_t = 1)]
+        episodes: usize,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// A checkpoint path on the evaluator's machine.
+        #[arg(long)]
+        checkpoint: Option<String>,
+        /// A weights version the evaluator holds.
+        #[arg(long)]
+        weights_version: Option<u64>,
+    },
+}
+
+pub fn run(args: QueryArgs) -> Result<()> {
+    socialstar_proto::check_name("run", &args.run)?;
+    anyhow::ensure!(args.timeout.is_finite() && args.timeout > 0.0, "--timeout must be > 0");
+    let What::Eval { scenario, policy, episodes, seed, checkpoint, weights_version } = args.what;
+    let (scenario, scenario_toml) = if std::path::Path::new(&scenario).is_file() {
+        (None, Some(std::fs::read_to_string(&scenario).with_context(|| format!("cannot read {scenario}"))?))
+    } else {
+        (Some(scenario), None)
+    };
+    let request = EvalRequest { scenario, scenario_toml, policy, episodes, seed, checkpoint, weights_version };
+    let body = serde_json::to_vec(&request)?;
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let reply = runtime.block_on(async {
+        let session = socialstar_runtime::open_session(&args.zenoh).await?;
+        let replies = session
+            .get(keys::eval(&args.run))
+            .payload(body)
+            .timeout(Duration::from_secs_f64(args.timeout))
+            .await
+            .map_err(|e| anyhow::anyhow!("sending the query: {e}"))?;
+        let reply = tokio::time::timeout(Duration::from_secs_f64(args.timeout + 1.0), replies.recv_async()).await;
+        let text = match reply {
+            Ok(Ok(r)) => match r.result() {
+                Ok(sample) => String::from_utf8_lossy(&sample.payload().to_bytes()).to_string(),
+                Err(e) => bail!("the evaluator replied with an error: {e:?}"),
+            },
+            _ => bail!("no evaluator answered on {} within {} s", keys::eval(&args.run), args.timeout),
+        };
+        let _ = session.close().await;
+        Ok(text)
+    })?;
+    println!("{reply}");
+    if reply.contains("\"error\"") && !reply.contains("\"scenario\"") {
+        bail!("the evaluator refused the query");
+    }
+    Ok(())
+}

@@ -1,0 +1,179 @@
+//! The whole training cluster in one process over Zenoh, for `socialstar train`.
+
+use crate::config::Config;
+use anyhow::{Context, Result};
+use socialstar_agent::train::{EpisodeWindow, LogRow};
+use socialstar_proto::{self as proto, keys, EpisodeSummary};
+use socialstar_runtime::{prometheus::Registry, shutdown_channel, Mode, ZenohArgs};
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+const RUN: &str = "train";
+
+/// Episode counts and the training log, fed by the episode summaries.
+struct Progress {
+    window: EpisodeWindow,
+    episodes: u64,
+    env_steps: u64,
+}
+
+/// Runs the cluster until `agent.train.episodes` episodes (or the wall-time limit); returns
+/// the learner's final checkpoint.
+pub fn run(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMut(&LogRow)) -> Result<PathBuf> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting tokio")?;
+    runtime.block_on(cluster(cfg, workers, out, on_row))
+}
+
+async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMut(&LogRow)) -> Result<PathBuf> {
+    let started = Instant::now();
+    let (trigger, shutdown) = shutdown_channel();
+    let _signals = trigger.trigger_on_signal();
+    let router_args = ZenohArgs {
+        mode: Some(Mode::Router),
+        listen: vec!["tcp/127.0.0.1:0".into()],
+        no_multicast_scouting: true,
+        ..ZenohArgs::default()
+    };
+    let router = socialstar_runtime::open_session(&router_args).await?;
+    let endpoint = socialstar_runtime::listening_endpoints(&router)
+        .await
+        .into_iter()
+        .next()
+        .context("the in-process router listens nowhere")?;
+    let peer = ZenohArgs { connect: vec![endpoint.clone()], no_multicast_scouting: true, ..ZenohArgs::default() };
+    tracing::info!(%endpoint, workers, "in-process cluster");
+    let checkpoint_dir = out.join("checkpoints");
+    let mut tasks = tokio::task::JoinSet::new();
+
+    let session = socialstar_runtime::open_session(&peer).await?;
+    let metrics = socialstar_replay::ReplayMetrics::register(&Registry::new())?;
+    let mut replay = cfg.cluster.replay;
+    replay.capacity = cfg.agent.dqn.replay_capacity;
+    replay.min_size = replay.min_size.max(cfg.agent.train.warmup);
+    tasks.spawn(socialstar_replay::run(RUN, replay, session, metrics, shutdown.clone()));
+
+    let registry = Registry::new();
+    let learner_metrics = socialstar_learner::LearnerMetrics::register(&registry)?;
+    let mut settings = cfg.cluster.learner.clone();
+    settings.checkpoint_dir = checkpoint_dir.clone();
+    let lc = socialstar_learner::LearnerConfig {
+        run: RUN.into(),
+        env: cfg.env,
+        agent: cfg.agent.clone(),
+        settings,
+        git_commit: crate::train::git_commit(),
+    };
+    let session = socialstar_runtime::open_session(&peer).await?;
+    tasks.spawn(socialstar_learner::run(lc, session, learner_metrics.clone(), shutdown.clone()));
+
+    for k in 0..workers {
+        let session = socialstar_runtime::open_session(&peer).await?;
+        let wc = socialstar_worker::WorkerConfig {
+            run: RUN.into(),
+            id: format!("worker-{k}"),
+            seed: cfg.agent.train.seed,
+            env: cfg.env,
+            agent: cfg.agent.clone(),
+            settings: cfg.cluster.worker.clone(),
+        };
+        tasks.spawn(socialstar_worker::run(
+            wc,
+            session,
+            socialstar_worker::WorkerMetrics::register(&Registry::new())?,
+            shutdown.clone(),
+        ));
+    }
+
+    let mut es = cfg.cluster.evaluator.clone();
+    if es.log_path.is_none() {
+        es.log_path = Some(out.join("eval_log.csv"));
+    }
+    if es.periodic_every_s <= 0.0 {
+        es.periodic_every_s = 120.0;
+    }
+    let ec =
+        socialstar_evaluator::EvaluatorConfig { run: RUN.into(), env: cfg.env, agent: cfg.agent.clone(), settings: es };
+    let session = socialstar_runtime::open_session(&peer).await?;
+    tasks.spawn(socialstar_evaluator::run(
+        ec,
+        session,
+        socialstar_evaluator::EvaluatorMetrics::register(&Registry::new())?,
+        shutdown.clone(),
+    ));
+
+    // The orchestrator: episode summaries drive the progress bar, the log and the stop.
+    let progress = Arc::new(Mutex::new(Progress { window: EpisodeWindow::new(100), episodes: 0, env_steps: 0 }));
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<()>();
+    let sink = progress.clone();
+    let watcher = socialstar_runtime::open_session(&peer).await?;
+    let _episodes = watcher
+        .declare_subscriber(keys::episodes_all(RUN))
+        .callback(move |sample| {
+            if let Ok(s) = proto::decode::<EpisodeSummary>(&sample.payload().to_bytes()) {
+                if let Ok(mut p) = sink.lock() {
+                    p.window.push(s.outcome, s.discounted_return);
+                    p.episodes += 1;
+                    p.env_steps += s.steps as u64;
+                }
+                let _ = tx.send(());
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribing to episodes: {e}"))?;
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let log_path = out.join("train_log.csv");
+    let mut log = csv::Writer::from_path(&log_path).with_context(|| format!("cannot write {}", log_path.display()))?;
+    let t = &cfg.agent.train;
+    let mut logged = 0;
+    loop {
+        let tick = tokio::time::timeout(Duration::from_millis(500), rx.recv());
+        tokio::select! {
+            _ = tick => {}
+            Some(res) = tasks.join_next() => {
+                // A service ended before we asked it to: that is an error worth stopping for.
+                trigger.trigger();
+                res.context("a service panicked")??;
+                anyhow::bail!("a service stopped unexpectedly");
+            }
+        }
+        let row = {
+            let Ok(p) = progress.lock() else { break };
+            LogRow {
+                wall_s: started.elapsed().as_secs_f64(),
+                env_steps: p.env_steps,
+                episodes: p.episodes,
+                updates: learner_metrics.updates.get(),
+                epsilon: t.epsilon.at(p.env_steps),
+                loss: learner_metrics.loss.get(),
+                success_rate: p.window.rate(socialstar_sim::env::Outcome::Success),
+                collision_rate: p.window.rate(socialstar_sim::env::Outcome::Collision),
+                timeout_rate: p.window.rate(socialstar_sim::env::Outcome::Timeout),
+                mean_return: p.window.mean_return(),
+                weights_version: learner_metrics.weights_version.get().max(0) as u64,
+            }
+        };
+        on_row(&row);
+        if row.episodes >= logged + t.log_every {
+            logged = row.episodes;
+            log.serialize(row)?;
+            log.flush()?;
+        }
+        let timed_out = t.max_wall_time_s > 0.0 && row.wall_s > t.max_wall_time_s;
+        if row.episodes >= t.episodes || timed_out {
+            log.serialize(row)?;
+            log.flush()?;
+            break;
+        }
+    }
+    trigger.trigger();
+    while let Some(res) = tokio::time::timeout(Duration::from_secs(60), tasks.join_next())
+        .await
+        .context("services did not stop within 60 s")?
+    {
+        res.context("a service panicked")??;
+    }
+    let _ = watcher.close().await;
+    let _ = router.close().await;
+    Ok(checkpoint_dir.join("latest.safetensors"))
+}

@@ -1,0 +1,267 @@
+//! socialstar-evaluator: the evaluation service of the cluster.
+//!
+//! It answers `…/eval` queries — JSON in (a shipped scenario's name or a whole scenario file,
+//! a policy, episodes, seed, optionally a checkpoint or a weights version), metrics.json out, or
+//! `{"error": "..."}` naming what was wrong — within limits that keep a query from exhausting it.
+//! It keeps the last few policy weights broadcast by the learner, so a query can name a version;
+//! and it periodically evaluates the newest weights, for Prometheus and an evaluation log.
+
+use anyhow::Result;
+use prometheus::{GaugeVec, IntCounterVec, Opts, Registry};
+use serde::{Deserialize, Serialize};
+use socialstar_agent::registry;
+use socialstar_agent::train::AgentConfig;
+use socialstar_proto::{self as proto, keys, EvalLimits, EvalReply, EvalRequest, Weights};
+use socialstar_runtime::ShutdownListener;
+use socialstar_sim::env::{Env, EnvConfig};
+use socialstar_sim::eval::{evaluate, Metrics};
+use socialstar_sim::policy::Policy;
+use socialstar_sim::scenario::{Scenario, ScenarioLimits, SHIPPED};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use zenoh::Session;
+
+/// `[cluster.evaluator]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluatorSettings {
+    /// Seconds between evaluations of the newest weights (0 = off).
+    pub periodic_every_s: f64,
+    /// Scenario of the periodic evaluation.
+    pub periodic_scenario: String,
+    /// Episodes of the periodic evaluation (seeds from 1 000 000, apart from the test seeds).
+    pub periodic_episodes: usize,
+    /// Append periodic results to this CSV file.
+    pub log_path: Option<PathBuf>,
+    /// Policy weight versions kept for queries that name one.
+    pub keep_versions: usize,
+    pub limits: EvalLimits,
+}
+
+impl Default for EvaluatorSettings {
+    fn default() -> Self {
+        Self {
+            periodic_every_s: 0.0,
+            periodic_scenario: "circle_crossing".into(),
+            periodic_episodes: 20,
+            log_path: None,
+            keep_versions: 8,
+            limits: EvalLimits::default(),
+        }
+    }
+}
+
+/// Everything the evaluator runs with.
+#[derive(Debug, Clone)]
+pub struct EvaluatorConfig {
+    pub run: String,
+    pub env: EnvConfig,
+    pub agent: AgentConfig,
+    pub settings: EvaluatorSettings,
+}
+
+/// The evaluator's metrics (SPEC §7).
+#[derive(Clone)]
+pub struct EvaluatorMetrics {
+    pub requests: IntCounterVec,
+    pub success_rate: GaugeVec,
+    pub rejected: IntCounterVec,
+}
+
+impl EvaluatorMetrics {
+    pub fn register(registry: &Registry) -> Result<Self> {
+        let m = Self {
+            requests: IntCounterVec::new(
+                Opts::new("socialstar_evaluator_requests_total", "Eval queries by status"),
+                &["status"],
+            )?,
+            success_rate: GaugeVec::new(
+                Opts::new("socialstar_evaluator_success_rate", "Success rate of the latest evaluation"),
+                &["scenario", "policy"],
+            )?,
+            rejected: socialstar_runtime::rejected_messages(registry)?,
+        };
+        registry.register(Box::new(m.requests.clone()))?;
+        registry.register(Box::new(m.success_rate.clone()))?;
+        Ok(m)
+    }
+}
+
+/// Policy weights received, by version.
+type Versions = Arc<Mutex<BTreeMap<u64, Arc<Vec<u8>>>>>;
+
+/// One evaluation as a query asks for it, after validation.
+pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest) -> Result<Metrics, String> {
+    let limits = &cfg.settings.limits;
+    request.validate(limits)?;
+    let scenario_limits = ScenarioLimits { max_humans: limits.max_humans, max_grid_cells: limits.max_grid_cells };
+    let scenario = match (&request.scenario, &request.scenario_toml) {
+        (Some(name), None) => {
+            // Only shipped names: a query must not read the evaluator's files by path.
+            if !SHIPPED.iter().any(|(n, _)| n == name) {
+                let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
+                return Err(format!(
+                    "unknown scenario `{name}`; shipped: {} (send a file as scenario_toml)",
+                    names.join(", ")
+                ));
+            }
+            Scenario::load_with(name, scenario_limits).map_err(|e| e.to_string())?
+        }
+        (None, Some(text)) => Scenario::from_toml(text, "scenario_toml", scenario_limits).map_err(|e| e.to_string())?,
+        _ => return Err("give exactly one of `scenario` and `scenario_toml`".into()),
+    };
+    let scale = cfg.agent.dqn.reward_scale;
+    let mut policy: Box<dyn Policy + Send> = match (request.weights_version, &request.checkpoint) {
+        (Some(v), _) => {
+            registry::check_name(&request.policy).map_err(|e| e.to_string())?;
+            if !registry::is_learned(&request.policy) {
+                return Err(format!("`weights_version` needs a learned policy, not `{}`", request.policy));
+            }
+            let bytes = versions.lock().map_err(|_| "weights store poisoned".to_string())?.get(&v).cloned();
+            let bytes = bytes.ok_or_else(|| {
+                format!("weights version {v} is not held (the evaluator keeps the last {})", cfg.settings.keep_versions)
+            })?;
+            Box::new(
+                registry::from_bytes(&request.policy, &bytes, &cfg.agent.network, &cfg.agent.actions, &cfg.env, scale)
+                    .map_err(|e| e.to_string())?,
+            )
+        }
+        (None, Some(path)) => {
+            registry::by_name(&request.policy, Some(Path::new(path)), &cfg.env, scale).map_err(|e| e.to_string())?
+        }
+        (None, None) => {
+            let newest = versions.lock().ok().and_then(|v| v.iter().next_back().map(|(_, b)| b.clone()));
+            match newest {
+                Some(bytes) if registry::is_learned(&request.policy) => Box::new(
+                    registry::from_bytes(
+                        &request.policy,
+                        &bytes,
+                        &cfg.agent.network,
+                        &cfg.agent.actions,
+                        &cfg.env,
+                        scale,
+                    )
+                    .map_err(|e| e.to_string())?,
+                ),
+                _ => registry::by_name(&request.policy, None, &cfg.env, scale).map_err(|e| e.to_string())?,
+            }
+        }
+    };
+    let mut env = Env::new(scenario.clone(), cfg.env).map_err(|e| e.to_string())?;
+    let records = evaluate(&mut env, policy.as_mut(), request.episodes, request.seed, 0).map_err(|e| e.to_string())?;
+    Ok(Metrics::summarize(&scenario.spec.name, &request.policy, request.seed, &records))
+}
+
+/// Runs the evaluator until `shutdown` fires.
+pub async fn run(
+    cfg: EvaluatorConfig,
+    session: Session,
+    metrics: EvaluatorMetrics,
+    mut shutdown: ShutdownListener,
+) -> Result<()> {
+    keys::check_name("run", &cfg.run)?;
+    let versions: Versions = Arc::new(Mutex::new(BTreeMap::new()));
+    let (store, rejected, keep) = (versions.clone(), metrics.rejected.clone(), cfg.settings.keep_versions.max(1));
+    let _weights = session
+        .declare_subscriber(keys::weights_policy(&cfg.run))
+        .callback(move |sample| match proto::decode::<Weights>(&sample.payload().to_bytes()) {
+            Ok(w) => {
+                if let Ok(mut map) = store.lock() {
+                    map.insert(w.version, Arc::new(w.safetensors));
+                    while map.len() > keep {
+                        map.pop_first();
+                    }
+                }
+            }
+            Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the weights subscriber: {e}"))?;
+    let queryable = session
+        .declare_queryable(keys::eval(&cfg.run))
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the eval queryable: {e}"))?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys::alive(&cfg.run, "evaluator", &session.zid().to_string()))
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
+    tracing::info!(run = %cfg.run, "evaluator started");
+    let cfg = Arc::new(cfg);
+    let period = (cfg.settings.periodic_every_s > 0.0).then(|| Duration::from_secs_f64(cfg.settings.periodic_every_s));
+    let mut ticker = tokio::time::interval(period.unwrap_or(Duration::from_secs(3600)));
+    ticker.tick().await;
+    let started = Instant::now();
+    let mut last_periodic = None;
+    loop {
+        tokio::select! {
+            _ = shutdown.wait() => break,
+            query = queryable.recv_async() => {
+                let Ok(query) = query else { break };
+                let bytes = query.payload().map(|p| p.to_bytes().to_vec()).unwrap_or_default();
+                let reply = match proto::decode_eval_request(&bytes) {
+                    Err(e) => EvalReply::error(e),
+                    Ok(request) => {
+                        let (c, v) = (cfg.clone(), versions.clone());
+                        match tokio::task::spawn_blocking(move || answer(&c, &v, &request)).await {
+                            Ok(Ok(m)) => EvalReply::Ok(m),
+                            Ok(Err(e)) => EvalReply::error(e),
+                            Err(_) => EvalReply::error("the evaluation failed unexpectedly"),
+                        }
+                    }
+                };
+                let status = if matches!(reply, EvalReply::Ok(_)) { "ok" } else { "error" };
+                metrics.requests.with_label_values(&[status]).inc();
+                if let Err(e) = query.reply(query.key_expr().clone(), proto::encode_eval_reply(&reply)).await {
+                    tracing::warn!(error = %e, "could not answer an eval query");
+                }
+            }
+            _ = ticker.tick(), if period.is_some() => {
+                let newest = versions.lock().ok().and_then(|v| v.keys().next_back().copied());
+                let Some(version) = newest else { continue };
+                if last_periodic == Some(version) {
+                    continue;
+                }
+                last_periodic = Some(version);
+                let request = EvalRequest {
+                    scenario: Some(cfg.settings.periodic_scenario.clone()),
+                    scenario_toml: None,
+                    policy: "social-astar".into(),
+                    episodes: cfg.settings.periodic_episodes,
+                    seed: 1_000_000,
+                    checkpoint: None,
+                    weights_version: Some(version),
+                };
+                let (c, v) = (cfg.clone(), versions.clone());
+                if let Ok(Ok(m)) = tokio::task::spawn_blocking(move || answer(&c, &v, &request)).await {
+                    metrics.success_rate.with_label_values(&[&m.scenario, "social-astar"]).set(m.success_rate);
+                    if let Some(path) = &cfg.settings.log_path {
+                        if let Err(e) = append_log(path, started.elapsed().as_secs_f64(), version, &m) {
+                            tracing::warn!(error = %e, "could not write the evaluation log");
+                        }
+                    }
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One row of the evaluation log: wall_s, weights_version, scenario, episodes, success,
+/// collision, timeout, nav time.
+fn append_log(path: &Path, wall_s: f64, version: u64, m: &Metrics) -> std::io::Result<()> {
+    let new = !path.exists();
+    let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+    if new {
+        writeln!(f, "wall_s,weights_version,scenario,episodes,success_rate,collision_rate,timeout_rate,nav_time_s")?;
+    }
+    let nav = m.nav_time_s.map_or(String::new(), |n| format!("{:.3}", n.mean));
+    writeln!(
+        f,
+        "{wall_s:.1},{version},{},{},{},{},{},{nav}",
+        m.scenario, m.episodes, m.success_rate, m.collision_rate, m.timeout_rate
+    )
+}

@@ -1,0 +1,302 @@
+//! socialstar-learner: the central learner of the training cluster.
+//!
+//! A prefetch task keeps up to `prefetch` batches queued from the replay's `…/replay/sample`
+//! queryable while the update thread trains the FastNet DDQN learner of the agent library on
+//! them (TD(0) on V with a target network). Every K updates it publishes the policy weights on
+//! `…/weights/policy`, at every target reset (C updates) the target weights on
+//! `…/weights/target` — both with reliable, blocking delivery, since a dropped weights message
+//! would silently stall the workers — and every M updates (and at shutdown) a checkpoint. On
+//! start it resumes from the latest checkpoint in its folder.
+
+use anyhow::{Context, Result};
+use prometheus::{Counter, Gauge, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Registry};
+use serde::{Deserialize, Serialize};
+use socialstar_agent::checkpoint::{self, CheckpointRecord};
+use socialstar_agent::dqn::Network;
+use socialstar_agent::fastnet::{FastNet, FastTrainer, TrainerConfig};
+use socialstar_agent::replay::TransitionBatch;
+use socialstar_agent::train::AgentConfig;
+use socialstar_proto::{self as proto, keys, SampleReply, SampleRequest, Weights, WeightsKind};
+use socialstar_runtime::ShutdownListener;
+use socialstar_sim::env::EnvConfig;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use zenoh::{Session, Wait};
+
+/// `[cluster.learner]`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LearnerSettings {
+    /// K: updates between policy-weight broadcasts.
+    pub publish_every: u64,
+    /// M: updates between checkpoints (0 = only at shutdown).
+    pub checkpoint_every: u64,
+    /// Where checkpoints go (`latest.safetensors` + `.json`); resumed from on start.
+    pub checkpoint_dir: PathBuf,
+    /// Batches kept queued ahead of the update thread.
+    pub prefetch: usize,
+    /// Drop sampled transitions acted by a policy more than this many versions old (0 = keep).
+    pub max_policy_lag: u64,
+    /// Stop after this many updates (0 = run until shut down).
+    pub max_updates: u64,
+    /// Wait between sample queries the replay answered empty (ms).
+    pub poll_ms: u64,
+}
+
+impl Default for LearnerSettings {
+    fn default() -> Self {
+        Self {
+            publish_every: 10,
+            checkpoint_every: 5000,
+            checkpoint_dir: PathBuf::from("runs/cluster/checkpoints"),
+            prefetch: 4,
+            max_policy_lag: 0,
+            max_updates: 0,
+            poll_ms: 10,
+        }
+    }
+}
+
+/// Everything the learner runs with.
+#[derive(Debug, Clone)]
+pub struct LearnerConfig {
+    pub run: String,
+    pub env: EnvConfig,
+    pub agent: AgentConfig,
+    pub settings: LearnerSettings,
+    pub git_commit: Option<String>,
+}
+
+/// The learner's metrics (SPEC §7).
+#[derive(Clone)]
+pub struct LearnerMetrics {
+    pub updates: IntCounter,
+    pub loss: Gauge,
+    pub update_seconds: Histogram,
+    pub weights_version: IntGauge,
+    pub policy_lag: Histogram,
+    pub batch_wait_seconds: Counter,
+    pub rejected: IntCounterVec,
+}
+
+impl LearnerMetrics {
+    pub fn register(registry: &Registry) -> Result<Self> {
+        let m = Self {
+            updates: IntCounter::new("socialstar_learner_updates_total", "Gradient updates done")?,
+            loss: Gauge::new("socialstar_learner_loss", "Loss of the latest update")?,
+            update_seconds: Histogram::with_opts(
+                HistogramOpts::new("socialstar_learner_update_seconds", "Time of one update")
+                    .buckets(vec![1e-3, 2e-3, 4e-3, 6e-3, 8e-3, 1.2e-2, 2e-2, 5e-2, 0.1]),
+            )?,
+            weights_version: IntGauge::new(
+                "socialstar_learner_weights_version",
+                "Version of the policy weights published",
+            )?,
+            policy_lag: Histogram::with_opts(
+                HistogramOpts::new(
+                    "socialstar_learner_policy_lag_versions",
+                    "Versions between the acting policy and the learner's",
+                )
+                .buckets(vec![0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0]),
+            )?,
+            batch_wait_seconds: Counter::new(
+                "socialstar_learner_batch_wait_seconds_total",
+                "Time the update thread waited for a batch",
+            )?,
+            rejected: socialstar_runtime::rejected_messages(registry)?,
+        };
+        registry.register(Box::new(m.updates.clone()))?;
+        registry.register(Box::new(m.loss.clone()))?;
+        registry.register(Box::new(m.update_seconds.clone()))?;
+        registry.register(Box::new(m.weights_version.clone()))?;
+        registry.register(Box::new(m.policy_lag.clone()))?;
+        registry.register(Box::new(m.batch_wait_seconds.clone()))?;
+        Ok(m)
+    }
+}
+
+/// Runs the learner until `shutdown` fires or `max_updates` are done.
+pub async fn run(
+    cfg: LearnerConfig,
+    session: Session,
+    metrics: LearnerMetrics,
+    mut shutdown: ShutdownListener,
+) -> Result<()> {
+    keys::check_name("run", &cfg.run)?;
+    let policy_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_policy(&cfg.run)).await?;
+    let target_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_target(&cfg.run)).await?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys::alive(&cfg.run, "learner", &session.zid().to_string()))
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
+    let (tx, rx) = tokio::sync::mpsc::channel::<SampleReply>(cfg.settings.prefetch.max(1));
+    let stop = Arc::new(AtomicBool::new(false));
+    let current_version = Arc::new(AtomicU64::new(0));
+
+    // Prefetch: keep the queue full from the replay's queryable.
+    let (session2, run, n) = (session.clone(), cfg.run.clone(), cfg.agent.dqn.batch_size as u32);
+    let (stop2, rejected, poll) =
+        (stop.clone(), metrics.rejected.clone(), Duration::from_millis(cfg.settings.poll_ms.max(1)));
+    let prefetch = tokio::spawn(async move {
+        let request = proto::encode(&SampleRequest { n });
+        while !stop2.load(Ordering::Relaxed) {
+            let replies = match session2
+                .get(keys::replay_sample(&run))
+                .payload(request.clone())
+                .timeout(Duration::from_secs(2))
+                .await
+            {
+                Ok(r) => r,
+                Err(_) => {
+                    tokio::time::sleep(poll).await;
+                    continue;
+                }
+            };
+            let mut got = false;
+            while let Ok(reply) = replies.recv_async().await {
+                let Ok(sample) = reply.result() else { continue };
+                match proto::decode::<SampleReply>(&sample.payload().to_bytes()) {
+                    Ok(r) if !r.transitions.is_empty() => {
+                        got = true;
+                        if tx.send(r).await.is_err() {
+                            return;
+                        }
+                    }
+                    Ok(_) => {}
+                    Err(e) => rejected.with_label_values(&["replay", e.reason()]).inc(),
+                }
+            }
+            if !got {
+                tokio::time::sleep(poll).await;
+            }
+        }
+    });
+
+    let stop3 = stop.clone();
+    let version = current_version.clone();
+    let updater = tokio::task::spawn_blocking(move || {
+        train_loop(&cfg, rx, &stop3, &version, &metrics, &mut |kind, bytes| {
+            let publisher = if kind == WeightsKind::Policy { &policy_pub } else { &target_pub };
+            publisher.put(bytes.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing weights: {e}"))
+        })
+    });
+    tokio::pin!(updater);
+    let result = tokio::select! {
+        r = &mut updater => r,
+        _ = shutdown.wait() => {
+            stop.store(true, Ordering::Relaxed);
+            updater.await
+        }
+    };
+    stop.store(true, Ordering::Relaxed);
+    prefetch.abort();
+    result.context("the update thread panicked")?
+}
+
+fn train_loop(
+    cfg: &LearnerConfig,
+    mut rx: tokio::sync::mpsc::Receiver<SampleReply>,
+    stop: &AtomicBool,
+    version_out: &AtomicU64,
+    metrics: &LearnerMetrics,
+    publish: &mut dyn FnMut(WeightsKind, &[u8]) -> Result<()>,
+) -> Result<()> {
+    let a = &cfg.agent;
+    let s = &cfg.settings;
+    let device = candle_core::Device::Cpu;
+    let latest = s.checkpoint_dir.join("latest.safetensors");
+    let (save_net, resumed) = if latest.is_file() {
+        let (net, record) =
+            checkpoint::load(&latest, &device).with_context(|| format!("resuming from {}", latest.display()))?;
+        tracing::info!(checkpoint = %latest.display(), updates = record.updates, "resuming");
+        (net, Some(record))
+    } else {
+        (Network::new(&a.network, &device, a.train.seed)?, None)
+    };
+    let mut learner = FastTrainer::new(FastNet::from_network(&save_net)?, TrainerConfig::from(&a.dqn));
+    let (mut env_steps, started) = (resumed.as_ref().map_or(0, |r| r.env_steps), Instant::now());
+    if let Some(r) = &resumed {
+        learner.set_updates(r.updates);
+    }
+    let publish_every = s.publish_every.max(1);
+    let mut policy_version = learner.updates() / publish_every;
+    let mut target_version = learner.updates() / a.dqn.target_update.max(1);
+    let mut batch = TransitionBatch::new(cfg.env.observed_humans);
+    let mut buf = Vec::new();
+    let mut send =
+        |kind: WeightsKind, version: u64, learner: &FastTrainer, env_steps: u64, buf: &mut Vec<u8>| -> Result<()> {
+            let net = if kind == WeightsKind::Policy { learner.online() } else { learner.target() };
+            net.write_into(&save_net)?;
+            let bytes = checkpoint::to_bytes(&save_net)?;
+            proto::encode_into(&Weights::new(kind, version, learner.updates(), env_steps, bytes), buf);
+            publish(kind, buf)
+        };
+    let save = |learner: &FastTrainer, env_steps: u64| -> Result<()> {
+        learner.online().write_into(&save_net)?;
+        let record = CheckpointRecord {
+            policy: "social-astar".into(),
+            network: a.network.clone(),
+            actions: a.actions.clone(),
+            git_commit: cfg.git_commit.clone(),
+            config: serde_json::json!({ "agent": a, "env": cfg.env, "learner": s }),
+            seed: a.train.seed,
+            env_steps,
+            episodes: 0,
+            updates: learner.updates(),
+            wall_time_s: started.elapsed().as_secs_f64(),
+            evaluation: serde_json::Value::Null,
+        };
+        checkpoint::save(&latest, &save_net, &record)?;
+        Ok(())
+    };
+    // Workers act with the initial weights until the first update.
+    send(WeightsKind::Policy, policy_version, &learner, env_steps, &mut buf)?;
+    while !stop.load(Ordering::Relaxed) {
+        let waited = Instant::now();
+        // The prefetch task exits on shutdown and drops its sender, which ends this wait.
+        let reply = rx.blocking_recv();
+        metrics.batch_wait_seconds.inc_by(waited.elapsed().as_secs_f64());
+        let Some(reply) = reply else { break };
+        env_steps = env_steps.max(reply.inserted_total);
+        batch.clear();
+        for (t, v) in reply.transitions.iter().zip(&reply.policy_versions) {
+            let lag = policy_version.saturating_sub(*v);
+            metrics.policy_lag.observe(lag as f64);
+            if s.max_policy_lag > 0 && lag > s.max_policy_lag {
+                continue;
+            }
+            batch.push(t, cfg.env.gamma, a.dqn.timeout_terminal);
+        }
+        if batch.is_empty() {
+            continue;
+        }
+        let t0 = Instant::now();
+        let loss = learner.update(&batch)?;
+        metrics.update_seconds.observe(t0.elapsed().as_secs_f64());
+        if !loss.is_finite() {
+            anyhow::bail!("training diverged: non-finite loss at update {}", learner.updates());
+        }
+        metrics.loss.set(loss as f64);
+        metrics.updates.inc();
+        if learner.updates() % publish_every == 0 {
+            policy_version += 1;
+            send(WeightsKind::Policy, policy_version, &learner, env_steps, &mut buf)?;
+            metrics.weights_version.set(policy_version as i64);
+            version_out.store(policy_version, Ordering::Relaxed);
+        }
+        if learner.updates() % a.dqn.target_update.max(1) == 0 {
+            target_version += 1;
+            send(WeightsKind::Target, target_version, &learner, env_steps, &mut buf)?;
+        }
+        if s.checkpoint_every > 0 && learner.updates() % s.checkpoint_every == 0 {
+            save(&learner, env_steps)?;
+        }
+        if s.max_updates > 0 && learner.updates() >= s.max_updates {
+            break;
+        }
+    }
+    save(&learner, env_steps)
+}

@@ -1,0 +1,381 @@
+//! socialstar-worker: a simulator worker of the training cluster.
+//!
+//! It runs K environments on the procedural mix (or one scenario), acts with its local copy of
+//! the policy (ε-greedy on the learner's schedule), publishes transitions in batches — each
+//! tagged with the policy version that acted — and one summary per episode, and applies new
+//! weights as they arrive, only after they have decoded and validated completely. In
+//! demonstrator mode an ORCA robot acts instead and the transitions carry Monte-Carlo returns
+//! (see [`demonstration`]) for imitation pre-training.
+//!
+//! The simulation is synchronous and CPU-bound, so it runs on a blocking thread; the async side
+//! only owns the Zenoh declarations and waits for shutdown.
+
+use anyhow::{Context, Result};
+use prometheus::{Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Opts, Registry};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use socialstar_agent::checkpoint;
+use socialstar_agent::dqn::Network;
+use socialstar_agent::fastnet::FastNet;
+use socialstar_agent::policy::ValuePolicy;
+use socialstar_agent::procedural;
+use socialstar_agent::train::AgentConfig;
+use socialstar_proto::{self as proto, keys, EpisodeSummary, Transition, TransitionBatch, TransitionItem, Weights};
+use socialstar_runtime::ShutdownListener;
+use socialstar_sim::env::{Env, EnvConfig, JointState, Outcome};
+use socialstar_sim::policy::baseline;
+use socialstar_sim::scenario::Scenario;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+use zenoh::{Session, Wait};
+
+/// The worker's own settings (`[cluster.worker]`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct WorkerSettings {
+    /// K: environments stepped in turn.
+    pub envs: usize,
+    /// Transitions per published batch (a batch is also sent when an episode ends).
+    pub publish_batch: usize,
+    /// Act with the ORCA demonstrator and publish Monte-Carlo returns instead of TD transitions.
+    pub demonstrator: bool,
+    /// Stop after this many episodes (0 = run until shut down).
+    pub max_episodes: u64,
+    /// Train on this scenario (name or file) instead of the procedural mix.
+    pub scenario: Option<String>,
+}
+
+impl Default for WorkerSettings {
+    fn default() -> Self {
+        Self { envs: 1, publish_batch: 32, demonstrator: false, max_episodes: 0, scenario: None }
+    }
+}
+
+/// Everything a worker runs with.
+#[derive(Debug, Clone)]
+pub struct WorkerConfig {
+    pub run: String,
+    pub id: String,
+    /// Base seed; each worker mixes its id in, so identical workers explore differently.
+    pub seed: u64,
+    pub env: EnvConfig,
+    pub agent: AgentConfig,
+    pub settings: WorkerSettings,
+}
+
+/// The worker's Prometheus metrics (SPEC §7).
+#[derive(Clone)]
+pub struct WorkerMetrics {
+    pub env_steps: IntCounter,
+    pub episodes: IntCounterVec,
+    pub weights_version: IntGauge,
+    pub decision_seconds: Histogram,
+    pub transitions_published: IntCounter,
+    pub rejected: IntCounterVec,
+}
+
+impl WorkerMetrics {
+    /// Registers the metrics in `registry`.
+    pub fn register(registry: &Registry) -> Result<Self> {
+        let m = Self {
+            env_steps: IntCounter::new("socialstar_worker_env_steps_total", "Environment steps taken")?,
+            episodes: IntCounterVec::new(
+                Opts::new("socialstar_worker_episodes_total", "Finished episodes by outcome"),
+                &["outcome"],
+            )?,
+            weights_version: IntGauge::new("socialstar_worker_weights_version", "Version of the policy acting")?,
+            decision_seconds: Histogram::with_opts(
+                HistogramOpts::new("socialstar_worker_decision_seconds", "Time to choose one action")
+                    .buckets(vec![1e-4, 2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3, 8e-3, 1.6e-2, 5e-2]),
+            )?,
+            transitions_published: IntCounter::new(
+                "socialstar_worker_transitions_published_total",
+                "Transitions published to the replay",
+            )?,
+            rejected: socialstar_runtime::rejected_messages(registry)?,
+        };
+        registry.register(Box::new(m.env_steps.clone()))?;
+        registry.register(Box::new(m.episodes.clone()))?;
+        registry.register(Box::new(m.weights_version.clone()))?;
+        registry.register(Box::new(m.decision_seconds.clone()))?;
+        registry.register(Box::new(m.transitions_published.clone()))?;
+        Ok(m)
+    }
+}
+
+/// The newest policy weights received, waiting to be applied by the simulation thread.
+#[derive(Default)]
+struct Inbox {
+    weights: Mutex<Option<Weights>>,
+}
+
+/// One environment with its episode in progress.
+struct Slot {
+    env: Env,
+    scenario_rng: ChaCha8Rng,
+    fixed: bool,
+    episode: u64,
+    step: u32,
+    discounted: f64,
+    total: f64,
+    weight: f64,
+    /// Demonstrator mode: (J_t, r_t, Δt) of the episode so far.
+    demo: Vec<(JointState, f64, f32)>,
+}
+
+/// A demonstration transition: the Monte-Carlo return G_t as the reward of a terminal
+/// transition, so the learner's TD target is y = G_t · scale — imitation by regression on the
+/// demonstrator's returns, with the same update code.
+pub fn demonstration(state: JointState, mc_return: f64, dt: f32) -> Transition {
+    Transition {
+        next_state: state.clone(),
+        state,
+        action: 0,
+        reward: mc_return as f32,
+        terminated: true,
+        truncated: false,
+        dt,
+    }
+}
+
+fn mix(seed: u64, id: &str) -> u64 {
+    // FNV-1a of the id folded into the seed: stable across runs and platforms.
+    let mut h = 0xcbf2_9ce4_8422_2325u64 ^ seed;
+    for b in id.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Runs the worker until `shutdown` fires (or `max_episodes` are done).
+pub async fn run(
+    cfg: WorkerConfig,
+    session: Session,
+    metrics: WorkerMetrics,
+    mut shutdown: ShutdownListener,
+) -> Result<()> {
+    for name in [&cfg.run, &cfg.id] {
+        keys::check_name("name", name)?;
+    }
+    let inbox = Arc::new(Inbox::default());
+    let rejected = metrics.rejected.clone();
+    let sink = inbox.clone();
+    let _weights = session
+        .declare_subscriber(keys::weights_policy(&cfg.run))
+        .callback(move |sample| {
+            let bytes = sample.payload().to_bytes();
+            match proto::decode::<Weights>(&bytes) {
+                Ok(w) => {
+                    if let Ok(mut slot) = sink.weights.lock() {
+                        // Newer wins; an older one arriving late is dropped.
+                        if slot.as_ref().is_none_or(|old| w.version > old.version) {
+                            *slot = Some(w);
+                        }
+                    }
+                }
+                Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the weights subscriber: {e}"))?;
+    let transitions = socialstar_runtime::reliable_publisher(&session, keys::transitions(&cfg.run, &cfg.id)).await?;
+    let episodes = socialstar_runtime::reliable_publisher(&session, keys::episodes(&cfg.run, &cfg.id)).await?;
+    let _token = session
+        .liveliness()
+        .declare_token(keys::alive(&cfg.run, "worker", &cfg.id))
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
+    tracing::info!(worker = %cfg.id, run = %cfg.run, envs = cfg.settings.envs, demonstrator = cfg.settings.demonstrator, "worker started");
+    let stop = Arc::new(AtomicBool::new(false));
+    let stop_sim = stop.clone();
+    let sim = tokio::task::spawn_blocking(move || {
+        simulate(
+            &cfg,
+            &inbox,
+            &stop_sim,
+            &metrics,
+            &mut |batch: &[u8]| {
+                transitions.put(batch.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing transitions: {e}"))
+            },
+            &mut |summary: &[u8]| {
+                episodes.put(summary.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing an episode: {e}"))
+            },
+        )
+    });
+    tokio::pin!(sim);
+    tokio::select! {
+        res = &mut sim => return res.context("the simulation thread panicked")?,
+        _ = shutdown.wait() => {}
+    }
+    stop.store(true, Ordering::Relaxed);
+    sim.await.context("the simulation thread panicked")?
+}
+
+type Sink<'a> = &'a mut dyn FnMut(&[u8]) -> Result<()>;
+
+/// The simulation loop of the blocking thread.
+fn simulate(
+    cfg: &WorkerConfig,
+    inbox: &Inbox,
+    stop: &AtomicBool,
+    metrics: &WorkerMetrics,
+    publish_transitions: Sink,
+    publish_episode: Sink,
+) -> Result<()> {
+    let a = &cfg.agent;
+    let n = cfg.env.observed_humans;
+    let seed = mix(cfg.seed, &cfg.id);
+    let device = candle_core::Device::Cpu;
+    let mut scratch = Network::new(&a.network, &device, seed)?;
+    let mut policy = ValuePolicy::from_network("social-astar", &scratch, a.actions.clone(), n, a.dqn.reward_scale)?;
+    let mut demonstrator = baseline("orca", cfg.env.orca, cfg.env.sfm).context("the ORCA demonstrator")?;
+    let fixed = cfg.settings.scenario.as_deref().map(Scenario::load).transpose()?;
+    let mut slots = Vec::new();
+    for k in 0..cfg.settings.envs.max(1) {
+        let mut scenario_rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        let scenario = fixed.clone().unwrap_or_else(|| procedural::sample(&a.train.procedural, &mut scenario_rng));
+        let mut env = Env::new(scenario, cfg.env)?;
+        env.reset(seed.wrapping_add(k as u64))?;
+        slots.push(Slot {
+            env,
+            scenario_rng,
+            fixed: fixed.is_some(),
+            episode: 0,
+            step: 0,
+            discounted: 0.0,
+            total: 0.0,
+            weight: 1.0,
+            demo: Vec::new(),
+        });
+    }
+    let (mut version, mut global_steps) = (0u64, 0u64);
+    let mut batch = TransitionBatch { worker: cfg.id.clone(), policy_version: 0, epsilon: 1.0, items: Vec::new() };
+    let (mut js, mut js_next, mut buf) = (JointState::default(), JointState::default(), Vec::new());
+    let mut finished = 0u64;
+    let mut next_episode = cfg.settings.envs.max(1) as u64;
+    while !stop.load(Ordering::Relaxed) {
+        for slot in slots.iter_mut() {
+            if let Some(w) = inbox.weights.lock().ok().and_then(|mut s| s.take()) {
+                match checkpoint::load_bytes(&mut scratch, &w.safetensors)
+                    .map_err(anyhow::Error::from)
+                    .and_then(|_| Ok(FastNet::from_network(&scratch)?))
+                {
+                    Ok(fast) => {
+                        policy.set_weights(&fast);
+                        version = w.version;
+                        global_steps = w.env_steps;
+                        metrics.weights_version.set(version as i64);
+                    }
+                    Err(e) => {
+                        tracing::warn!(error = %e, "dropping weights that do not fit the network");
+                        metrics.rejected.with_label_values(&["weights", "invalid"]).inc();
+                    }
+                }
+            }
+            let epsilon = a.train.epsilon.at(global_steps);
+            if batch.items.is_empty() {
+                batch.policy_version = version;
+                batch.epsilon = epsilon as f32;
+            }
+            policy.epsilon = epsilon;
+            let env = &mut slot.env;
+            env.observation().joint_state(n, &mut js);
+            let started = Instant::now();
+            let (index, action) = if cfg.settings.demonstrator {
+                (0, demonstrator.act(env.observation(), env.world()))
+            } else {
+                policy.select(env.observation(), env.world())
+            };
+            metrics.decision_seconds.observe(started.elapsed().as_secs_f64());
+            let step = env.step(action);
+            metrics.env_steps.inc();
+            global_steps += 1;
+            let dt = env.world().dt as f32;
+            slot.discounted += slot.weight * step.reward;
+            slot.total += step.reward;
+            slot.weight *= env.world().step_discount();
+            if cfg.settings.demonstrator {
+                slot.demo.push((js.clone(), step.reward, dt));
+            } else {
+                env.observation().joint_state(n, &mut js_next);
+                let transition = Transition {
+                    state: js.clone(),
+                    action: index as u16,
+                    reward: step.reward as f32,
+                    next_state: js_next.clone(),
+                    terminated: step.terminated,
+                    truncated: step.truncated,
+                    dt,
+                };
+                batch.items.push(TransitionItem { episode: slot.episode, step: slot.step, transition });
+            }
+            slot.step += 1;
+            let done = step.terminated || step.truncated;
+            if done && cfg.settings.demonstrator {
+                // Monte-Carlo returns, backwards through the episode.
+                let discount = env.world().step_discount();
+                let mut g = 0.0;
+                let mut items: Vec<TransitionItem> = Vec::with_capacity(slot.demo.len());
+                for (t, (state, r, dt)) in slot.demo.drain(..).enumerate().rev() {
+                    g = r + discount * g;
+                    items.push(TransitionItem {
+                        episode: slot.episode,
+                        step: t as u32,
+                        transition: demonstration(state, g, dt),
+                    });
+                }
+                items.reverse();
+                batch.items.extend(items);
+            }
+            if batch.items.len() >= cfg.settings.publish_batch.max(1) || (done && !batch.items.is_empty()) {
+                proto::encode_into(&batch, &mut buf);
+                publish_transitions(&buf)?;
+                metrics.transitions_published.inc_by(batch.items.len() as u64);
+                batch.items.clear();
+            }
+            if done {
+                let outcome = env.outcome();
+                metrics.episodes.with_label_values(&[outcome_label(outcome)]).inc();
+                let summary = EpisodeSummary {
+                    worker: cfg.id.clone(),
+                    episode: slot.episode,
+                    outcome,
+                    discounted_return: slot.discounted,
+                    total_reward: slot.total,
+                    steps: slot.step,
+                    policy_version: version,
+                    scenario: env.scenario().spec.name.clone(),
+                    demonstration: cfg.settings.demonstrator,
+                };
+                proto::encode_into(&summary, &mut buf);
+                publish_episode(&buf)?;
+                finished += 1;
+                if cfg.settings.max_episodes > 0 && finished >= cfg.settings.max_episodes {
+                    return Ok(());
+                }
+                slot.episode = next_episode;
+                next_episode += 1;
+                if !slot.fixed {
+                    *env = Env::new(procedural::sample(&a.train.procedural, &mut slot.scenario_rng), cfg.env)?;
+                }
+                env.reset(seed.wrapping_mul(31).wrapping_add(slot.episode))?;
+                socialstar_sim::policy::Policy::reset(&mut policy, seed.wrapping_add(slot.episode), env.world());
+                (slot.step, slot.discounted, slot.total, slot.weight) = (0, 0.0, 0.0, 1.0);
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The `outcome` label of an episode.
+pub fn outcome_label(o: Outcome) -> &'static str {
+    match o {
+        Outcome::Success => "success",
+        Outcome::Collision => "collision",
+        Outcome::Timeout => "timeout",
+        Outcome::Running => "running",
+    }
+}
