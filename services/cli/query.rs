@@ -4,7 +4,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, Subcommand};
 use socialstar_proto::{keys, EvalRequest};
 use socialstar_runtime::ZenohArgs;
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 #[derive(Debug, Args)]
 pub struct QueryArgs {
@@ -56,19 +56,27 @@ pub fn run(args: QueryArgs) -> Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let reply = runtime.block_on(async {
         let session = socialstar_runtime::open_session(&args.zenoh).await?;
-        let replies = session
-            .get(keys::eval(&args.run))
-            .payload(body)
-            .timeout(Duration::from_secs_f64(args.timeout))
-            .await
-            .map_err(|e| anyhow::anyhow!("sending the query: {e}"))?;
-        let reply = tokio::time::timeout(Duration::from_secs_f64(args.timeout + 1.0), replies.recv_async()).await;
-        let text = match reply {
-            Ok(Ok(r)) => match r.result() {
-                Ok(sample) => String::from_utf8_lossy(&sample.payload().to_bytes()).to_string(),
-                Err(e) => bail!("the evaluator replied with an error: {e:?}"),
-            },
-            _ => bail!("no evaluator answered on {} within {} s", keys::eval(&args.run), args.timeout),
+        let deadline = Instant::now() + Duration::from_secs_f64(args.timeout);
+        // Right after connecting, routes to the evaluator may not be known yet and a query
+        // finds nobody: ask again until someone answers or the deadline passes.
+        let text = loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            let replies = session
+                .get(keys::eval(&args.run))
+                .payload(body.clone())
+                .timeout(left.max(Duration::from_millis(100)))
+                .await
+                .map_err(|e| anyhow::anyhow!("sending the query: {e}"))?;
+            if let Ok(r) = replies.recv_async().await {
+                match r.result() {
+                    Ok(sample) => break String::from_utf8_lossy(&sample.payload().to_bytes()).to_string(),
+                    Err(e) => bail!("the evaluator replied with an error: {e:?}"),
+                }
+            }
+            if Instant::now() >= deadline {
+                bail!("no evaluator answered on {} within {} s", keys::eval(&args.run), args.timeout);
+            }
+            tokio::time::sleep(Duration::from_millis(200)).await;
         };
         let _ = session.close().await;
         Ok(text)

@@ -10,7 +10,9 @@ use socialstar_sim::scenario::{Scenario, ScenarioLimits};
 use socialstar_sim::Vec2;
 use std::hint::black_box;
 
-/// A circle-crossing scenario with `count` pedestrians of `model`, optionally with paper_s4's wall.
+/// A circle-crossing scenario with `count` pedestrians of `model`, optionally with paper_s4's
+/// wall. The robot drives along the bottom, out of the crowd's way, so no episode ends early:
+/// every step pays for the whole crowd, its observation and the replan.
 fn scenario(model: &str, count: usize, wall: bool) -> Scenario {
     let wall = if wall {
         "[[obstacles]]\nkind = \"segment\"\nfrom = [-1.5, 2.5]\nto = [1.5, 2.5]\nthickness = 0.2\n"
@@ -18,7 +20,7 @@ fn scenario(model: &str, count: usize, wall: bool) -> Scenario {
         ""
     };
     let text = format!(
-        "name = \"bench\"\ntime_limit = 1000.0\n[robot]\nstart = [0.0, -4.0]\ngoal = [0.0, 4.0]\nv_pref = 1.0\n\
+        "name = \"bench\"\ntime_limit = 1000.0\n[robot]\nstart = [-6.0, -6.5]\ngoal = [6.0, -6.5]\nv_pref = 0.5\n\
          [crowd]\nmodel = \"{model}\"\nobservation_noise = 0.05\n[crowd.generator]\nkind = \"circle_crossing\"\n\
          count = {count}\nradius = 4.0\n{wall}[map]\nresolution = 0.1\nbounds = [[-7.0, -7.0], [7.0, 7.0]]\n"
     );
