@@ -102,6 +102,46 @@ impl Polygon {
         best
     }
 
+    /// In one pass over the edges: the boundary point nearest to `p` (as
+    /// [`Polygon::closest_boundary_point`]) and whether `p` lies inside or on the boundary (as
+    /// [`Polygon::contains`]).
+    #[inline]
+    pub fn closest_boundary_point_and_contains(&self, p: Vec2) -> (Vec2, bool) {
+        let pts = &self.points[..];
+        let in_box = !(p.x < self.min.x || p.y < self.min.y || p.x > self.max.x || p.y > self.max.y);
+        let mut best = pts[0];
+        let mut best_d = f64::INFINITY;
+        let mut inside = false;
+        let mut a = pts[pts.len() - 1];
+        // Edges in the order of `edges()`: the closing edge (last, first) is visited first here,
+        // so its candidate is kept aside and compared last to keep the same tie-breaking.
+        let closing = crate::geometry::closest_point_on_segment(p, a, pts[0]);
+        let closing_d = (closing - p).norm_squared();
+        for &b in pts {
+            if in_box && (a.y > p.y) != (b.y > p.y) {
+                let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
+                if p.x < x {
+                    inside = !inside;
+                }
+            }
+            a = b;
+        }
+        let mut a = pts[0];
+        for &b in &pts[1..] {
+            let q = crate::geometry::closest_point_on_segment(p, a, b);
+            let d = (q - p).norm_squared();
+            if d < best_d {
+                best_d = d;
+                best = q;
+            }
+            a = b;
+        }
+        if closing_d < best_d {
+            best = closing;
+        }
+        (best, inside)
+    }
+
     /// Distance from `p` to the polygon (0 inside).
     pub fn distance(&self, p: Vec2) -> f64 {
         if self.contains(p) {
@@ -178,8 +218,8 @@ impl ObstacleSet {
             if poly.box_distance(p) > range {
                 continue;
             }
-            let q = poly.closest_boundary_point(p);
-            let d = if poly.contains(p) { 0.0 } else { (q - p).norm() };
+            let (q, inside) = poly.closest_boundary_point_and_contains(p);
+            let d = if inside { 0.0 } else { (q - p).norm() };
             if d <= range {
                 f(q, d);
             }
