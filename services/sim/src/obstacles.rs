@@ -112,33 +112,26 @@ impl Polygon {
         let mut best = pts[0];
         let mut best_d = f64::INFINITY;
         let mut inside = false;
-        let mut a = pts[pts.len() - 1];
-        // Edges in the order of `edges()`: the closing edge (last, first) is visited first here,
-        // so its candidate is kept aside and compared last to keep the same tie-breaking.
-        let closing = crate::geometry::closest_point_on_segment(p, a, pts[0]);
-        let closing_d = (closing - p).norm_squared();
-        for &b in pts {
-            if in_box && (a.y > p.y) != (b.y > p.y) {
-                let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
-                if p.x < x {
-                    inside = !inside;
-                }
-            }
-            a = b;
-        }
-        let mut a = pts[0];
-        for &b in &pts[1..] {
+        // Edges in the order of `edges()` (the closing edge last), so ties break the same way;
+        // the crossing parity does not depend on the order.
+        let mut visit = |a: Vec2, b: Vec2| {
             let q = crate::geometry::closest_point_on_segment(p, a, b);
             let d = (q - p).norm_squared();
             if d < best_d {
                 best_d = d;
                 best = q;
             }
-            a = b;
+            if in_box && (a.y > p.y) != (b.y > p.y) {
+                let x = a.x + (p.y - a.y) / (b.y - a.y) * (b.x - a.x);
+                if p.x < x {
+                    inside = !inside;
+                }
+            }
+        };
+        for w in pts.windows(2) {
+            visit(w[0], w[1]);
         }
-        if closing_d < best_d {
-            best = closing;
-        }
+        visit(pts[pts.len() - 1], pts[0]);
         (best, inside)
     }
 

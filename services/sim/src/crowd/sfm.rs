@@ -273,7 +273,8 @@ const ATAN_POLY: [f64; 11] = [
 fn abs_atan2(y: f64, x: f64) -> f64 {
     let ax = x.abs();
     let (lo, hi) = if y > ax { (ax, y) } else { (y, ax) };
-    if hi.is_nan() || hi <= 0.0 {
+    // Also true for NaN.
+    if !(hi > 0.0) {
         return 0.0;
     }
     let a = lo / hi;
@@ -312,7 +313,8 @@ fn fast_exp(x: f64) -> f64 {
     #[allow(clippy::excessive_precision)]
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5·2^52: adding it rounds to an integer
-    if x.is_nan() || x <= -700.0 {
+    // Also true for NaN.
+    if !(x > -700.0) {
         return 0.0;
     }
     let x = x.min(700.0);
