@@ -270,6 +270,7 @@ const ATAN_POLY: [f64; 11] = [
 /// The angle between the vector (x, y) with y ≥ 0 and the x axis, in [0, π]: `y.atan2(x)` to
 /// within 3e-10 rad at less than half the cost (a polynomial instead of libm's `atan2`).
 #[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 fn abs_atan2(y: f64, x: f64) -> f64 {
     let ax = x.abs();
     let (lo, hi) = if y > ax { (ax, y) } else { (y, ax) };
@@ -307,12 +308,14 @@ fn abs_atan2(y: f64, x: f64) -> f64 {
 /// `2^k · e^r` with |r| ≤ ln2/2 and e^r by its Taylor polynomial of degree 11 (truncation
 /// below 7e-15), evaluated with Estrin's scheme. 0 for NaN and x < −700; x is capped at 700.
 #[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 fn fast_exp(x: f64) -> f64 {
     #[allow(clippy::excessive_precision)]
     const LN2_HI: f64 = 0.693_147_180_369_123_8; // ln 2 with the low 32 bits zero
     #[allow(clippy::excessive_precision)]
     const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     const ROUND: f64 = 6_755_399_441_055_744.0; // 1.5·2^52: adding it rounds to an integer
+
     // Also true for NaN.
     if !(x > -700.0) {
         return 0.0;
