@@ -113,11 +113,18 @@ impl Lookahead {
     }
 
     /// The index of the best action given V(J') of each: R·`reward_scale` + γ_s·V, with no
-    /// bootstrap after an action that ends the episode.
+    /// bootstrap after an action that ends the episode. An action that reaches the goal wins
+    /// outright: the goal is the largest terminal reward, so a bootstrapped value that beats it
+    /// is an overestimate, and trusting it makes the robot hover beside its goal.
     pub fn best(&self, values: &[f32], reward_scale: f64, discount: f64) -> usize {
+        let reaches_goal = self.outcomes.contains(&Outcome::Success);
         let mut best = (f64::NEG_INFINITY, 0);
         for (i, (&r, &o)) in self.rewards.iter().zip(&self.outcomes).enumerate() {
-            let future = if o == Outcome::Running { discount * values[i] as f64 } else { 0.0 };
+            if reaches_goal && o != Outcome::Success {
+                continue;
+            }
+            let future =
+                if o == Outcome::Running { discount * values.get(i).copied().unwrap_or(0.0) as f64 } else { 0.0 };
             let score = r * reward_scale + future;
             if score > best.0 {
                 best = (score, i);

@@ -104,6 +104,24 @@ fn lookahead_picks_the_best_scoring_action() {
 }
 
 #[test]
+fn an_action_that_reaches_the_goal_beats_any_bootstrapped_value() {
+    let text = "name = \"near\"\ntime_limit = 30.0\n[robot]\nstart = [0.0, 0.0]\ngoal = [0.7, 0.0]\nheading = 0.0\n\
+                [map]\nbounds = [[-3.0, -3.0], [3.0, 3.0]]\n";
+    let mut env =
+        Env::new(Scenario::from_toml(text, "near", ScenarioLimits::default()).unwrap(), EnvConfig::default()).unwrap();
+    env.reset(0).unwrap();
+    let set = ActionSet::new(Kinematics::Unicycle, &ActionConfig::default());
+    let mut la = Lookahead::new(7);
+    la.expand(env.observation(), env.world(), &set);
+    let goal_actions: Vec<usize> = (0..set.len()).filter(|&i| la.outcomes()[i] == Outcome::Success).collect();
+    assert!(!goal_actions.is_empty());
+    // An overestimated value for standing still does not keep the robot beside its goal.
+    let mut v = vec![0.0; set.len()];
+    v[0] = 1e6;
+    assert!(goal_actions.contains(&la.best(&v, 0.001, 0.97)));
+}
+
+#[test]
 fn lookahead_next_state_matches_the_environment_for_a_static_crowd() {
     // Pedestrians standing still are propagated exactly, so J' for the taken action equals the
     // environment's next observation (same local goal when it does not move).
