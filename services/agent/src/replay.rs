@@ -6,6 +6,26 @@ use rand::Rng;
 pub use socialstar_proto::Transition;
 use socialstar_sim::env::JointState;
 
+/// The transition of one environment step: J_t, the action's index, the step's reward and
+/// flags, and J_{t+1}.
+pub fn transition(
+    state: &JointState,
+    action: usize,
+    step: &socialstar_sim::env::StepResult,
+    next_state: &JointState,
+    dt: f64,
+) -> Transition {
+    Transition {
+        state: state.clone(),
+        action: action as u16,
+        reward: step.reward as f32,
+        next_state: next_state.clone(),
+        terminated: step.terminated,
+        truncated: step.truncated,
+        dt: dt as f32,
+    }
+}
+
 /// A sampled minibatch: J_t, J_{t+1}, rewards and discounts.
 #[derive(Debug, Clone)]
 pub struct TransitionBatch {

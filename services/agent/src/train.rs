@@ -9,7 +9,7 @@ use crate::fastnet::{FastNet, FastTrainer, TrainerConfig};
 use crate::model::NetworkConfig;
 use crate::policy::ValuePolicy;
 use crate::procedural::{self, ProceduralConfig};
-use crate::replay::{ReplayMemory, Transition, TransitionBatch};
+use crate::replay::{transition, ReplayMemory, TransitionBatch};
 use candle_core::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -361,19 +361,8 @@ pub fn train(
             observe(env, n, &mut js_next);
             ret += weight * step.reward;
             weight *= discount;
-            replay.push(
-                &Transition {
-                    state: js.clone(),
-                    action: index as u16,
-                    reward: step.reward as f32,
-                    next_state: js_next.clone(),
-                    terminated: step.terminated,
-                    truncated: step.truncated,
-                    dt: env.world().dt as f32,
-                },
-                env_cfg.gamma,
-                cfg.dqn.timeout_terminal,
-            );
+            let stored = transition(&js, index, &step, &js_next, env.world().dt);
+            replay.push(&stored, env_cfg.gamma, cfg.dqn.timeout_terminal);
             env_steps += 1;
             if replay.len() >= t.warmup.max(1) {
                 update_credit += t.updates_per_step;

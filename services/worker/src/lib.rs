@@ -301,15 +301,7 @@ fn simulate(
                 slot.demo.push((js.clone(), step.reward, dt));
             } else {
                 env.observation().joint_state(n, &mut js_next);
-                let transition = Transition {
-                    state: js.clone(),
-                    action: index as u16,
-                    reward: step.reward as f32,
-                    next_state: js_next.clone(),
-                    terminated: step.terminated,
-                    truncated: step.truncated,
-                    dt,
-                };
+                let transition = socialstar_agent::replay::transition(&js, index, &step, &js_next, dt as f64);
                 batch.items.push(TransitionItem { episode: slot.episode, step: slot.step, transition });
             }
             slot.step += 1;
