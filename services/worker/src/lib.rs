@@ -371,3 +371,25 @@ pub fn outcome_label(o: Outcome) -> &'static str {
         Outcome::Running => "running",
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_demonstration_targets_its_monte_carlo_return() {
+        let s = JointState { robot: [1.0; 6], humans: vec![[0.5; 5]; 2] };
+        let t = demonstration(s.clone(), 1.25, 0.25);
+        // Terminal, so the learner's target is exactly reward · scale = G_t · scale.
+        assert_eq!(t.discount(0.9, false), 0.0);
+        assert_eq!(t.reward, 1.25);
+        assert_eq!(t.state, s);
+    }
+
+    #[test]
+    fn identical_workers_get_distinct_seeds() {
+        assert_ne!(mix(0, "worker-0"), mix(0, "worker-1"));
+        assert_ne!(mix(0, "w"), mix(1, "w"));
+        assert_eq!(mix(7, "w"), mix(7, "w"));
+    }
+}
