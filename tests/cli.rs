@@ -144,9 +144,20 @@ fn bad_input_is_refused_with_a_message_that_names_it() {
 fn the_shipped_model_is_used_without_a_checkpoint() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("s4");
-    let o = socialstar(&["eval", "--scenario", "paper_s4", "--policy", "social-astar", "--episodes", "2", "--out", out.to_str().unwrap()]);
+    let o = socialstar(&[
+        "eval",
+        "--scenario",
+        "paper_s4",
+        "--policy",
+        "social-astar",
+        "--episodes",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let m: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
     assert_eq!(m["policy"], "social-astar");
     assert_eq!(m["success_rate"], 1.0, "the shipped model passes the wall of scenario 4: {m}");
 }
