@@ -190,18 +190,11 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     if bytes.len() > HEADER_LEN + MAX_PAYLOAD {
         return Err(DecodeError::TooLarge { len: bytes.len() - HEADER_LEN });
     }
-    let (header, payload) = bytes.split_at_checked(HEADER_LEN).ok_or(DecodeError::Short { len: bytes.len() })?;
-    let found = [header[0], header[1], header[2], header[3]];
-    if found != MAGIC {
-        return Err(DecodeError::Magic { found });
+    let kind = peek_kind(bytes)?;
+    if kind != M::KIND {
+        return Err(DecodeError::Kind { found: kind, expected: M::KIND });
     }
-    let version = u16::from_le_bytes([header[4], header[5]]);
-    if version != SCHEMA_VERSION {
-        return Err(DecodeError::Version { found: version });
-    }
-    if header[6] != M::KIND {
-        return Err(DecodeError::Kind { found: header[6], expected: M::KIND });
-    }
+    let payload = &bytes[HEADER_LEN..];
     let (msg, read): (M, usize) = bincode::serde::decode_from_slice(payload, config()).map_err(|e| match e {
         bincode::error::DecodeError::LimitExceeded => DecodeError::TooLarge { len: payload.len() },
         e => DecodeError::Malformed { detail: e.to_string() },
@@ -213,8 +206,9 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
     Ok(msg)
 }
 
-/// The kind byte of a frame after checking its magic and version, for a subscriber that gets
-/// several kinds on one key (none does in SPEC §6, but a recorder might).
+/// The kind byte of a frame after checking its length, magic and version; [`decode`] starts
+/// here, and a subscriber that gets several kinds on one key (none does in SPEC §6, but a
+/// recorder might) can dispatch on it.
 pub fn peek_kind(bytes: &[u8]) -> Result<u8, DecodeError> {
     let header = bytes.get(..HEADER_LEN).ok_or(DecodeError::Short { len: bytes.len() })?;
     let found = [header[0], header[1], header[2], header[3]];

@@ -148,7 +148,7 @@ pub fn decode_eval_reply(bytes: &[u8]) -> Result<EvalReply, String> {
 mod tests {
     use super::*;
     use socialstar_sim::env::Outcome;
-    use socialstar_sim::eval::{EpisodeSummary, MeanStd};
+    use socialstar_sim::eval::{EpisodeRecord, MeanStd};
 
     fn request(json: &str) -> Result<EvalRequest, String> {
         decode_eval_request(json.as_bytes())
@@ -247,7 +247,7 @@ mod tests {
             min_center_distance_m: None,
             discomfort_frequency: 0.0,
             discounted_return: Some(0.5),
-            per_episode: vec![EpisodeSummary {
+            per_episode: vec![EpisodeRecord {
                 seed: 3,
                 outcome: Outcome::Success,
                 nav_time_s: Some(12.5),
@@ -255,7 +255,10 @@ mod tests {
                 min_distance_m: None,
                 min_center_distance_m: None,
                 steps: 50,
+                discomfort_steps: 0,
                 discounted_return: 0.5,
+                total_reward: 1500.0,
+                trajectory: None,
             }],
         }
     }

@@ -149,19 +149,6 @@ impl MeanStd {
     }
 }
 
-/// One row of `per_episode` in metrics.json.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpisodeSummary {
-    pub seed: u64,
-    pub outcome: Outcome,
-    pub nav_time_s: Option<f64>,
-    pub path_length_m: f64,
-    pub min_distance_m: Option<f64>,
-    pub min_center_distance_m: Option<f64>,
-    pub steps: usize,
-    pub discounted_return: f64,
-}
-
 /// metrics.json (SPEC §5).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
@@ -183,7 +170,8 @@ pub struct Metrics {
     pub discomfort_frequency: f64,
     /// Mean over episodes.
     pub discounted_return: Option<f64>,
-    pub per_episode: Vec<EpisodeSummary>,
+    /// Every episode's record (its trajectory is not serialised).
+    pub per_episode: Vec<EpisodeRecord>,
 }
 
 impl Metrics {
@@ -213,19 +201,7 @@ impl Metrics {
             min_center_distance_m: MeanStd::of(records.iter().filter_map(|r| r.min_center_distance_m)),
             discomfort_frequency: if steps == 0 { 0.0 } else { discomfort as f64 / steps as f64 },
             discounted_return: MeanStd::of(records.iter().map(|r| r.discounted_return)).map(|m| m.mean),
-            per_episode: records
-                .iter()
-                .map(|r| EpisodeSummary {
-                    seed: r.seed,
-                    outcome: r.outcome,
-                    nav_time_s: r.nav_time_s,
-                    path_length_m: r.path_length_m,
-                    min_distance_m: r.min_distance_m,
-                    min_center_distance_m: r.min_center_distance_m,
-                    steps: r.steps,
-                    discounted_return: r.discounted_return,
-                })
-                .collect(),
+            per_episode: records.iter().map(|r| EpisodeRecord { trajectory: None, ..r.clone() }).collect(),
         }
     }
 }
