@@ -288,7 +288,7 @@ fn garbage_payload_is_malformed() {
 fn every_reason_has_a_label() {
     let errors = [
         DecodeError::Short { len: 0 },
-        DecodeError::Magic { found: *b"XXXX" },
+        DecodeError::Magic { found: *b"JUNK" },
         DecodeError::Version { found: 9 },
         DecodeError::Kind { found: 1, expected: 2 },
         DecodeError::Malformed { detail: "x".into() },
