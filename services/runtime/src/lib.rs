@@ -14,6 +14,7 @@
 //!   and the key.
 //! - [`init_tracing`] — `tracing` to stderr, filtered by `RUST_LOG` (default `info,zenoh=warn`).
 //! - [`serve_metrics`] / [`MetricsServer`] — Prometheus text on `GET /metrics`, `GET /healthz`.
+//! - [`count_liveliness`] — a gauge of live liveliness tokens (the router's `workers_alive`).
 //! - [`shutdown_signal`], [`ShutdownTrigger`] / [`ShutdownListener`] — one process can stop many
 //!   services, and tests pass their own shutdown.
 //!
@@ -23,6 +24,7 @@
 
 mod args;
 mod config;
+mod liveliness;
 mod metrics;
 mod net;
 mod shutdown;
@@ -30,6 +32,7 @@ mod telemetry;
 
 pub use args::{service_id, validate_name, NameError, ServiceArgs, DEFAULT_RUN, MAX_NAME_LEN};
 pub use config::load_toml;
+pub use liveliness::count_liveliness;
 pub use metrics::{register, rejected_messages, serve_metrics, MetricsServer, REJECTED_MESSAGES};
 pub use net::{
     listening_endpoints, open_session, reliable_publisher, validate_endpoint, zenoh_config, Mode, ZenohArgs,

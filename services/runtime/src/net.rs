@@ -11,8 +11,9 @@ use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::{Config, Session};
 
 /// Link protocols compiled into this build (see the `zenoh` features in the workspace
-/// `Cargo.toml`); an endpoint naming another one is refused before zenoh ever sees it.
-pub const SUPPORTED_PROTOCOLS: &[&str] = &["tcp", "udp", "unixsock-stream"];
+/// `Cargo.toml`); an endpoint naming another one is refused before zenoh ever sees it. `tls`
+/// needs its certificates in a `--zenoh-config` file (`transport.link.tls`, see deploy/secure/).
+pub const SUPPORTED_PROTOCOLS: &[&str] = &["tcp", "udp", "tls", "unixsock-stream"];
 
 /// The role of this process in the Zenoh network.
 #[derive(clap::ValueEnum, Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
@@ -61,7 +62,7 @@ pub struct ZenohArgs {
 }
 
 /// Checks one endpoint string: it must parse as a zenoh endpoint, use a protocol of this build
-/// and, for `tcp`/`udp`, have a `host:port` address with a numeric port.
+/// and, for `tcp`/`udp`/`tls`, have a `host:port` address with a numeric port.
 pub fn validate_endpoint(endpoint: &str) -> anyhow::Result<EndPoint> {
     let parsed = EndPoint::from_str(endpoint)
         .map_err(|e| anyhow!("invalid zenoh endpoint `{endpoint}`: {e} (expected e.g. tcp/127.0.0.1:7447)"))?;
@@ -73,7 +74,7 @@ pub fn validate_endpoint(endpoint: &str) -> anyhow::Result<EndPoint> {
             SUPPORTED_PROTOCOLS.join(", ")
         );
     }
-    if matches!(protocol, "tcp" | "udp") {
+    if matches!(protocol, "tcp" | "udp" | "tls") {
         let address = parsed.address();
         let address = address.as_str();
         let port_ok =
@@ -180,7 +181,8 @@ mod tests {
 
     #[test]
     fn malformed_endpoints_are_named_in_the_error() {
-        for bad in ["tcp127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:notaport", "quic/127.0.0.1:7447"] {
+        for bad in ["tcp127.0.0.1:7447", "tcp/127.0.0.1", "tcp/127.0.0.1:notaport", "quic/127.0.0.1:7447", "tls/router"]
+        {
             let err = zenoh_config(&with_connect(bad)).expect_err(bad);
             let text = format!("{err:#}");
             assert!(text.contains(bad), "error for {bad} does not quote it: {text}");
@@ -239,6 +241,13 @@ mod tests {
         let err = zenoh_config(&ZenohArgs { zenoh_config: Some(missing.clone()), ..ZenohArgs::default() })
             .expect_err("missing file");
         assert!(format!("{err:#}").contains(&missing.display().to_string()));
+    }
+
+    #[test]
+    fn tls_endpoints_are_accepted() {
+        for good in ["tls/router:7447", "tls/127.0.0.1:0", "tcp/[::1]:7447"] {
+            validate_endpoint(good).unwrap_or_else(|e| panic!("{good}: {e:#}"));
+        }
     }
 
     #[test]

@@ -5,10 +5,10 @@
 
 use std::time::Duration;
 
-use prometheus::{IntCounter, Registry};
+use prometheus::{IntCounter, IntGauge, Registry};
 use socialstar_runtime::{
-    listening_endpoints, open_session, register, rejected_messages, reliable_publisher, serve_metrics,
-    shutdown_channel, ZenohArgs,
+    count_liveliness, listening_endpoints, open_session, register, rejected_messages, reliable_publisher,
+    serve_metrics, shutdown_channel, ZenohArgs,
 };
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -149,4 +149,45 @@ async fn metrics_server_serves_counters_health_and_stops_on_shutdown() {
     timeout(T, task).await.expect("server did not stop on shutdown").unwrap();
     let refused = timeout(T, TcpStream::connect(addr)).await.expect("connect timed out");
     assert!(refused.is_err(), "server still accepting after shutdown");
+}
+
+/// Polls `gauge` until it reads `want` (a timeout, not a sleep, bounds the wait).
+async fn gauge_reaches(gauge: &IntGauge, want: i64, what: &str) {
+    let polled = timeout(T, async {
+        while gauge.get() != want {
+            tokio::time::sleep(Duration::from_millis(20)).await;
+        }
+    })
+    .await;
+    assert!(polled.is_ok(), "{what}: the gauge stayed at {} (expected {want})", gauge.get());
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn liveliness_count_follows_tokens_of_one_service() {
+    let a = timeout(T, open_session(&loopback_args(None))).await.expect("open a timed out").unwrap();
+    let endpoints = timeout(T, listening_endpoints(&a)).await.unwrap();
+    let endpoint = endpoints.iter().find(|e| e.starts_with("tcp/127.0.0.1:") && !e.ends_with(":0")).unwrap().clone();
+    let gauge = IntGauge::new("socialstar_workers_alive", "Live workers.").unwrap();
+
+    // A token that exists before the count starts is counted (history).
+    let early = timeout(T, a.liveliness().declare_token("socialstar/test/alive/worker/early")).await.unwrap().unwrap();
+    let _counting = timeout(T, count_liveliness(&a, "socialstar/test/alive/worker/*".into(), gauge.clone()))
+        .await
+        .unwrap()
+        .unwrap();
+    gauge_reaches(&gauge, 1, "the token declared before").await;
+
+    let b = timeout(T, open_session(&loopback_args(Some(endpoint)))).await.expect("open b timed out").unwrap();
+    let w1 = timeout(T, b.liveliness().declare_token("socialstar/test/alive/worker/w1")).await.unwrap().unwrap();
+    let _w2 = timeout(T, b.liveliness().declare_token("socialstar/test/alive/worker/w2")).await.unwrap().unwrap();
+    let _other = timeout(T, b.liveliness().declare_token("socialstar/test/alive/learner/l")).await.unwrap().unwrap();
+    gauge_reaches(&gauge, 3, "two remote workers joined (the learner does not count)").await;
+
+    timeout(T, w1.undeclare()).await.unwrap().unwrap();
+    gauge_reaches(&gauge, 2, "w1 left").await;
+    timeout(T, early.undeclare()).await.unwrap().unwrap();
+    gauge_reaches(&gauge, 1, "the early one left").await;
+    // A session that goes away takes its tokens with it.
+    timeout(T, b.close()).await.unwrap().unwrap();
+    gauge_reaches(&gauge, 0, "b's session closed").await;
 }
