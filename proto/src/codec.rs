@@ -18,7 +18,8 @@ pub const MAGIC: [u8; 4] = *b"SSTR";
 
 /// The schema version every frame carries. Bump it on any change of a message's fields,
 /// their order or their types; `decode` rejects every other version.
-pub const SCHEMA_VERSION: u16 = 1;
+/// History: 1 first release; 2 `Weights::published_unix_ns`.
+pub const SCHEMA_VERSION: u16 = 2;
 
 /// Bytes before the payload: magic, version, kind.
 pub const HEADER_LEN: usize = 7;

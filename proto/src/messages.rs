@@ -104,13 +104,22 @@ pub struct Weights {
     pub safetensors: Vec<u8>,
     /// CRC32 (IEEE) of `safetensors`.
     pub checksum: u32,
+    /// When the learner published them (ns since the Unix epoch, its wall clock): receivers
+    /// measure publish-to-applied latency from it (exact on one host; across hosts it includes
+    /// the clocks' offset).
+    pub published_unix_ns: u64,
 }
 
 impl Weights {
     /// Weights with the checksum of `safetensors` filled in.
     pub fn new(kind: WeightsKind, version: u64, learner_step: u64, env_steps: u64, safetensors: Vec<u8>) -> Self {
         let checksum = crc32fast::hash(&safetensors);
-        Self { kind, version, learner_step, env_steps, safetensors, checksum }
+        Self { kind, version, learner_step, env_steps, safetensors, checksum, published_unix_ns: unix_ns_now() }
+    }
+
+    /// Seconds from publication to now on this host's clock (0 if the clock runs behind).
+    pub fn age_seconds(&self) -> f64 {
+        unix_ns_now().saturating_sub(self.published_unix_ns) as f64 * 1e-9
     }
 
     /// The CRC32 of the bytes as they are, to compare with `checksum`.
@@ -185,6 +194,11 @@ mod bytes {
             Ok(out)
         }
     }
+}
+
+/// Nanoseconds since the Unix epoch on this host's wall clock (0 if it is set before 1970).
+pub fn unix_ns_now() -> u64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
 }
 
 #[cfg(test)]
