@@ -89,9 +89,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
             row.env_steps as f64 / started.elapsed().as_secs_f64().max(1e-9)
         ));
     };
+    let policy = cfg.agent.network.layout.policy_name();
     let chosen = if args.single_process {
-        let summary =
-            train(&cfg.agent, &cfg.env, "social-astar", out, git_commit(), &mut on_episode).context("training")?;
+        let summary = train(&cfg.agent, &cfg.env, policy, out, git_commit(), &mut on_episode).context("training")?;
         eprintln!(
             "trained {} episodes, {} steps, {} updates in {:.0} s",
             summary.episodes, summary.env_steps, summary.updates, summary.wall_time_s
@@ -127,11 +127,12 @@ pub fn run(args: TrainArgs) -> Result<()> {
 
 /// Evaluates a checkpoint on circle_crossing's test seeds and writes metrics.json there.
 fn final_evaluation(path: &Path, cfg: &Config, episodes: usize, dir: &Path) -> Result<Metrics> {
-    let mut policy = load_learned("social-astar", path, cfg)?;
+    let name = cfg.agent.network.layout.policy_name();
+    let mut policy = load_learned(name, path, cfg)?;
     let scenario = Scenario::load("circle_crossing")?;
     let mut env = Env::new(scenario.clone(), cfg.env)?;
     let records = evaluate(&mut env, &mut policy, episodes, 0, 5)?;
-    let metrics = Metrics::summarize("circle_crossing", "social-astar", 0, &records);
+    let metrics = Metrics::summarize("circle_crossing", name, 0, &records);
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     std::fs::write(dir.join("metrics.json"), serde_json::to_string_pretty(&metrics)? + "\n")?;
     let runs: Vec<(String, &socialstar_sim::eval::Trajectory)> = records
@@ -140,7 +141,7 @@ fn final_evaluation(path: &Path, cfg: &Config, episodes: usize, dir: &Path) -> R
         .collect();
     socialstar_report::trajectories_svg(
         &dir.join("trajectories.svg"),
-        "social-astar on circle_crossing",
+        &format!("{name} on circle_crossing"),
         &scenario,
         &runs,
     )?;

@@ -160,7 +160,8 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
             log.flush()?;
         }
         let timed_out = t.max_wall_time_s > 0.0 && row.wall_s > t.max_wall_time_s;
-        if row.episodes >= t.episodes || timed_out {
+        let budget_spent = t.max_env_steps > 0 && row.env_steps >= t.max_env_steps;
+        if row.episodes >= t.episodes || timed_out || budget_spent {
             log.serialize(row)?;
             log.flush()?;
             break;

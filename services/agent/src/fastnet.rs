@@ -26,7 +26,7 @@
 //! The mask is read as binary (> 0.5 = a real pedestrian), as [`StateBatch`] writes it.
 
 use crate::dqn::{DqnConfig, Learner, Loss, Network};
-use crate::features::{StateBatch, HUMAN_DIM, ROBOT_DIM};
+use crate::features::{FeatureLayout, StateBatch};
 use crate::replay::TransitionBatch;
 use candle_core::{Error, Result, Tensor};
 use std::ops::Range;
@@ -183,7 +183,7 @@ pub struct Workspace {
     rows: usize,
     /// Row range of state s: start[s]..start[s + 1] (real pedestrians only).
     start: Vec<usize>,
-    /// Packed pedestrian features [R, 5].
+    /// Packed pedestrian features [R, d_h].
     hum: Vec<f32>,
     /// mlp1 layer 0's per-state half W_robot·s + b [S, out].
     p1: Vec<f32>,
@@ -202,7 +202,7 @@ pub struct Workspace {
     /// Σ_i w_i h_i [S, H] and Σ_i w_i [S].
     z: Vec<f32>,
     wsum: Vec<f32>,
-    /// Head input [s, attended] [S, 6 + F].
+    /// Head input [s, attended] [S, d_r + F].
     joint: Vec<f32>,
     /// head outputs per layer [S, out]; the last is V.
     head: Vec<Vec<f32>>,
@@ -239,9 +239,11 @@ impl Workspace {
 }
 
 /// The value network's weights as one flat `f32` buffer (candle's [out, in] weights followed by
-/// the bias, layer after layer in `mlp1, mlp2, attention, head` order).
+/// the bias, layer after layer in `mlp1, mlp2, attention, head` order), with the feature layout
+/// whose input widths the first layers have.
 #[derive(Debug, Clone, PartialEq)]
 pub struct FastNet {
+    layout: FeatureLayout,
     layers: [Vec<Layer>; 4],
     params: Vec<f32>,
 }
@@ -274,7 +276,7 @@ impl FastNet {
                 params.extend(b);
             }
         }
-        let fast = Self { layers, params };
+        let fast = Self { layout: net.layout(), layers, params };
         fast.check()?;
         Ok(fast)
     }
@@ -292,16 +294,32 @@ impl FastNet {
             }
         }
         let (e, f) = (self.embed_dim(), self.feature_dim());
-        if l[MLP1][0].inp != ROBOT_DIM + HUMAN_DIM
+        let (rd, hw) = (self.robot_dim(), self.human_dim());
+        if l[MLP1][0].inp != rd + hw
             || l[MLP2][0].inp != e
             || l[ATT][0].inp != 2 * e
-            || l[HEAD][0].inp != ROBOT_DIM + f
+            || l[HEAD][0].inp != rd + f
             || l[ATT].last().map(|x| x.out) != Some(1)
             || l[HEAD].last().map(|x| x.out) != Some(1)
         {
             return bad("layer shapes do not match the SARL value network");
         }
         Ok(())
+    }
+
+    /// The feature layout the network reads.
+    pub fn layout(&self) -> FeatureLayout {
+        self.layout
+    }
+
+    /// Robot features per state.
+    pub fn robot_dim(&self) -> usize {
+        self.layout.robot_dim()
+    }
+
+    /// Input floats per pedestrian.
+    pub fn human_dim(&self) -> usize {
+        self.layout.human_dim()
     }
 
     /// Width of the embedding e_i.
@@ -353,6 +371,7 @@ impl FastNet {
         if self.layers != other.layers {
             self.layers = other.layers.clone();
         }
+        self.layout = other.layout;
         self.params.clone_from(&other.params);
     }
 
@@ -370,8 +389,15 @@ impl FastNet {
     /// The forward pass, leaving every activation in `ws` for [`Self::backward`].
     fn forward_keep(&self, batch: &StateBatch, ws: &mut Workspace) -> Result<()> {
         let (ns, n) = (batch.len(), batch.slots());
-        if batch.robot.len() != ns * ROBOT_DIM || batch.humans.len() != ns * n * HUMAN_DIM || batch.mask.len() != ns * n
-        {
+        if batch.layout() != self.layout {
+            return Err(Error::Msg(format!(
+                "fastnet: a {:?} state batch given to a {:?} network",
+                batch.layout(),
+                self.layout
+            )));
+        }
+        let (rd, hw) = (self.robot_dim(), self.human_dim());
+        if batch.robot.len() != ns * rd || batch.humans.len() != ns * n * hw || batch.mask.len() != ns * n {
             return Err(Error::Msg("fastnet: state batch buffers do not match its length".into()));
         }
         ws.ensure_layers(self);
@@ -385,12 +411,12 @@ impl FastNet {
         for s in 0..ns {
             for j in s * n..(s + 1) * n {
                 if batch.mask[j] > 0.5 {
-                    ws.hum.extend_from_slice(&batch.humans[j * HUMAN_DIM..(j + 1) * HUMAN_DIM]);
+                    ws.hum.extend_from_slice(&batch.humans[j * hw..(j + 1) * hw]);
                 }
             }
-            ws.start.push(ws.hum.len() / HUMAN_DIM);
+            ws.start.push(ws.hum.len() / hw);
         }
-        let r = ws.hum.len() / HUMAN_DIM;
+        let r = ws.hum.len() / hw;
         (ws.states, ws.rows) = (ns, r);
         if ns == 0 {
             return Ok(());
@@ -400,10 +426,10 @@ impl FastNet {
         // mlp1 layer 0 = W_robot·s + b (per state) + W_human·o_i (per row), then ReLU.
         let l = m1[0];
         let p1 = grow(&mut ws.p1, ns * l.out);
-        gemm((ns, ROBOT_DIM, l.out), View::rows(&batch.robot, ROBOT_DIM), l.wt(p, 0), 0.0, p1, l.out);
+        gemm((ns, rd, l.out), View::rows(&batch.robot, rd), l.wt(p, 0), 0.0, p1, l.out);
         bias_act(p1, l.bias(p), false);
         let y = grow(&mut ws.a1[0], r * l.out);
-        gemm((r, HUMAN_DIM, l.out), View::rows(&ws.hum, HUMAN_DIM), l.wt(p, ROBOT_DIM), 0.0, y, l.out);
+        gemm((r, hw, l.out), View::rows(&ws.hum, hw), l.wt(p, rd), 0.0, y, l.out);
         add_state_rows(y, p1, start, l.out, true);
         {
             let (first, rest) = ws.a1.split_at_mut(1);
@@ -455,7 +481,7 @@ impl FastNet {
         }
 
         // z_s = Σ w_i h_i and Σ w_i; attended = W2_last·z + b·Σw goes straight into the head input.
-        let hd_in = ROBOT_DIM + l2.out;
+        let hd_in = rd + l2.out;
         let (z, wsum) = (grow(&mut ws.z, ns * l2.inp), grow(&mut ws.wsum, ns));
         for s in 0..ns {
             let zs = &mut z[s * l2.inp..(s + 1) * l2.inp];
@@ -468,13 +494,13 @@ impl FastNet {
             wsum[s] = t;
         }
         let joint = grow(&mut ws.joint, ns * hd_in);
-        for (j, rb) in joint.chunks_exact_mut(hd_in).zip(batch.robot.chunks_exact(ROBOT_DIM)) {
-            j[..ROBOT_DIM].copy_from_slice(rb);
+        for (j, rb) in joint.chunks_exact_mut(hd_in).zip(batch.robot.chunks_exact(rd)) {
+            j[..rd].copy_from_slice(rb);
         }
-        gemm((ns, l2.inp, l2.out), View::rows(z, l2.inp), l2.wt(p, 0), 0.0, &mut joint[ROBOT_DIM..], hd_in);
+        gemm((ns, l2.inp, l2.out), View::rows(z, l2.inp), l2.wt(p, 0), 0.0, &mut joint[rd..], hd_in);
         let b2 = l2.bias(p);
         for (j, t) in joint.chunks_exact_mut(hd_in).zip(wsum.iter()) {
-            j[ROBOT_DIM..].iter_mut().zip(b2).for_each(|(x, b)| *x += t * b);
+            j[rd..].iter_mut().zip(b2).for_each(|(x, b)| *x += t * b);
         }
 
         self.dense_stack(hd, joint, &mut ws.head, ns, false);
@@ -503,6 +529,7 @@ impl FastNet {
         let e_dim = self.embed_dim();
         let l2 = m2[m2.len() - 1];
         let (hh, ff) = (l2.inp, l2.out);
+        let (rd, hw) = (self.robot_dim(), self.human_dim());
 
         // Head, down to the gradient of the attended feature ga [S, F].
         grow(&mut ws.d0, ns).copy_from_slice(&dv[..ns]);
@@ -512,7 +539,7 @@ impl FastNet {
         weight_grad(l, 0, l.inp, &ws.joint[..ns * l.inp], d, ns, g);
         col_sums(d, &mut g[l.b..l.b + l.out]);
         let ga = grow(&mut ws.ga, ns * ff);
-        gemm((ns, l.out, ff), View::rows(d, l.out), l.w(p, ROBOT_DIM), 0.0, ga, ff);
+        gemm((ns, l.out, ff), View::rows(d, l.out), l.w(p, rd), 0.0, ga, ff);
 
         // Folded mlp2 last layer: attended = W2·z + b·Σw.
         let z = &ws.z[..ns * hh];
@@ -591,10 +618,10 @@ impl FastNet {
         self.back_stack(m1, &ws.a1, r, &mut ws.d0, &mut ws.d1, g);
         let l = m1[0];
         let d = &ws.d0[..r * l.out];
-        weight_grad(l, ROBOT_DIM, HUMAN_DIM, &ws.hum[..r * HUMAN_DIM], d, r, g);
+        weight_grad(l, rd, hw, &ws.hum[..r * hw], d, r, g);
         let dstate = grow(&mut ws.dstate, ns * l.out);
         state_sums(d, start, l.out, dstate);
-        weight_grad(l, 0, ROBOT_DIM, &batch.robot, dstate, ns, g);
+        weight_grad(l, 0, rd, &batch.robot, dstate, ns, g);
         col_sums(dstate, &mut g[l.b..l.b + l.out]);
     }
 

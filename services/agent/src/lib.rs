@@ -3,6 +3,8 @@
 //! The SARL attention value network over the joint state J_t, the discrete action sets, the
 //! batched one-step lookahead (Eq. 5), the paper's "Double DQN" on a state-value function (TD(0)
 //! with a target network), the replay memory, checkpoints, and a single-process training loop.
+//! The same parts, with CrowdNav's state and reward and a costmap check, make the SARL*
+//! baseline ([`sarl_star`]).
 
 pub mod actions;
 pub mod checkpoint;
@@ -15,4 +17,5 @@ pub mod policy;
 pub mod procedural;
 pub mod registry;
 pub mod replay;
+pub mod sarl_star;
 pub mod train;

@@ -1,14 +1,18 @@
 //! The one-step lookahead of Eq. 5: for every action, propagate the robot by the action and the
 //! observed pedestrians at constant velocity, score R(J, a) + γ_s V(J') and take the best.
 //!
-//! R uses the environment's own reward function ([`RewardConfig::evaluate`]) with the exact
+//! R uses the environment's reward function ([`RewardConfig::evaluate`]) with the exact
 //! swept-disc tests against pedestrians and static obstacles, because the network does not see
-//! obstacles. The next states of all actions go into one batch, so V is one forward pass.
-//! Nothing is allocated per decision once the buffers have grown.
+//! obstacles. A policy may score with its own reward constants (SARL* scores with CrowdNav's
+//! reward, which it was trained on, whatever the evaluation environment pays) — it is still the
+//! same function, so the branches cannot disagree. The next states of all actions go into one
+//! batch in the network's [`FeatureLayout`], so V is one forward pass. With a costmap horizon
+//! (SARL*), actions whose pose that far ahead lies in an inflated obstacle cell are marked
+//! blocked and never chosen. Nothing is allocated per decision once the buffers have grown.
 
 use crate::actions::ActionSet;
-use crate::features::{StateBatch, HUMAN_DIM};
-use socialstar_sim::env::{theta_to, Frame, Observation, Outcome, StepEvents, World};
+use crate::features::{FeatureLayout, RobotPose, StateBatch, HUMAN_DIM};
+use socialstar_sim::env::{theta_to, Frame, Observation, Outcome, RewardConfig, StepEvents, World};
 use socialstar_sim::geometry::closest_approach;
 use socialstar_sim::robot::Robot;
 use socialstar_sim::Vec2;
@@ -20,18 +24,26 @@ pub struct Lookahead {
     pub batch: StateBatch,
     rewards: Vec<f64>,
     outcomes: Vec<Outcome>,
+    /// Per action, whether the costmap check dropped it (empty without a costmap).
+    blocked: Vec<bool>,
     next_humans: Vec<Vec2>,
     order: Vec<(f64, usize)>,
     rows: Vec<[f32; HUMAN_DIM]>,
 }
 
 impl Lookahead {
-    /// Buffers for states of `slots` pedestrians.
+    /// Buffers for Social A* states of `slots` pedestrians.
     pub fn new(slots: usize) -> Self {
+        Self::with_layout(slots, FeatureLayout::SocialAStar)
+    }
+
+    /// Buffers for states of `slots` pedestrians in `layout`.
+    pub fn with_layout(slots: usize, layout: FeatureLayout) -> Self {
         Self {
-            batch: StateBatch::new(slots),
+            batch: StateBatch::with_layout(slots, layout),
             rewards: Vec::new(),
             outcomes: Vec::new(),
+            blocked: Vec::new(),
             next_humans: Vec::new(),
             order: Vec::new(),
             rows: Vec::with_capacity(slots),
@@ -48,28 +60,51 @@ impl Lookahead {
         &self.outcomes
     }
 
-    /// Fills the next state, reward and outcome of every action in `set`.
+    /// Per action, whether the costmap check dropped it (empty when no costmap was asked for).
+    pub fn blocked(&self) -> &[bool] {
+        &self.blocked
+    }
+
+    /// Whether the costmap check dropped every action (the robot should rotate in place).
+    pub fn all_blocked(&self) -> bool {
+        !self.blocked.is_empty() && self.blocked.iter().all(|b| *b)
+    }
+
+    /// Fills the next state, reward and outcome of every action in `set`, scored with the
+    /// world's own reward.
     pub fn expand(&mut self, obs: &Observation, world: &World, set: &ActionSet) {
+        let reward = world.reward;
+        self.expand_with(obs, world, set, &reward, None);
+    }
+
+    /// As [`Self::expand`], scoring with `reward` and, given a costmap horizon (s), marking the
+    /// actions whose pose that far ahead touches an inflated obstacle cell as blocked.
+    pub fn expand_with(
+        &mut self,
+        obs: &Observation,
+        world: &World,
+        set: &ActionSet,
+        reward: &RewardConfig,
+        costmap_horizon: Option<f64>,
+    ) {
         let dt = world.dt;
         let slots = self.batch.slots();
+        let layout = self.batch.layout();
         self.batch.clear();
         self.rewards.clear();
         self.outcomes.clear();
+        self.blocked.clear();
         self.next_humans.clear();
         self.next_humans.extend(obs.humans.iter().map(|h| h.pos + h.vel * dt));
-        let robot = Robot {
-            pos: obs.pos,
-            vel: obs.vel,
-            heading: obs.heading,
-            radius: obs.radius,
-            v_pref: obs.v_pref,
-            kinematics: world.kinematics,
-            max_rotation: world.max_rotation,
-        };
+        let robot = robot_of(obs, world);
         let (_, axis) = Frame::toward(obs.pos, obs.local_goal, obs.heading);
         let time = obs.time + dt;
         for i in 0..set.len() {
-            let m = robot.propagate(set.action(i, obs.v_pref, axis), dt);
+            let action = set.action(i, obs.v_pref, axis);
+            let m = robot.propagate(action, dt);
+            if let Some(h) = costmap_horizon {
+                self.blocked.push(crate::sarl_star::costmap_blocks(world, &robot, action, h));
+            }
             // Reward: exact closest approach to each pedestrian over the step.
             let mut d_min = f64::INFINITY;
             for h in &obs.humans {
@@ -85,14 +120,29 @@ impl Lookahead {
                 theta_gl: theta_to(m.pos, m.heading, obs.local_goal),
                 speed_ratio: m.speed_ratio,
             };
-            let (reward, outcome) = world.reward.evaluate(&events, obs.radius, dt, world.time_limit);
-            self.rewards.push(reward);
+            let (r, outcome) = reward.evaluate(&events, obs.radius, dt, world.time_limit);
+            self.rewards.push(r);
             self.outcomes.push(outcome);
             // J' in the frame of the new pose, x toward the (current) local goal.
             let (frame, _) = Frame::toward(m.pos, obs.local_goal, m.heading);
-            let v = frame.rotate(m.vel);
-            let robot_features =
-                [d_g as f32, events.theta_gl as f32, v.x as f32, v.y as f32, obs.radius as f32, obs.v_pref as f32];
+            let robot_features = match layout {
+                FeatureLayout::SocialAStar => {
+                    let v = frame.rotate(m.vel);
+                    [d_g as f32, events.theta_gl as f32, v.x as f32, v.y as f32, obs.radius as f32, obs.v_pref as f32]
+                }
+                FeatureLayout::SarlStar => {
+                    let pose = RobotPose {
+                        pos: m.pos,
+                        vel: m.vel,
+                        heading: m.heading,
+                        radius: obs.radius,
+                        v_pref: obs.v_pref,
+                        d_g,
+                        kinematics: world.kinematics,
+                    };
+                    layout.robot_features(&pose, obs.local_goal)
+                }
+            };
             self.rows.clear();
             self.order.clear();
             for (k, p) in self.next_humans.iter().enumerate() {
@@ -115,12 +165,15 @@ impl Lookahead {
     /// The index of the best action given V(J') of each: R·`reward_scale` + γ_s·V, with no
     /// bootstrap after an action that ends the episode. An action that reaches the goal wins
     /// outright: the goal is the largest terminal reward, so a bootstrapped value that beats it
-    /// is an overestimate, and trusting it makes the robot hover beside its goal.
+    /// is an overestimate, and trusting it makes the robot hover beside its goal. Actions the
+    /// costmap blocked are never chosen; if it blocked all of them the answer is 0 (stop) and
+    /// [`Self::all_blocked`] says so.
     pub fn best(&self, values: &[f32], reward_scale: f64, discount: f64) -> usize {
-        let reaches_goal = self.outcomes.contains(&Outcome::Success);
+        let open = |i: usize| !self.blocked.get(i).copied().unwrap_or(false);
+        let reaches_goal = (0..self.outcomes.len()).any(|i| open(i) && self.outcomes[i] == Outcome::Success);
         let mut best = (f64::NEG_INFINITY, 0);
         for (i, (&r, &o)) in self.rewards.iter().zip(&self.outcomes).enumerate() {
-            if reaches_goal && o != Outcome::Success {
+            if (reaches_goal && o != Outcome::Success) || !open(i) {
                 continue;
             }
             let future =
@@ -131,5 +184,18 @@ impl Lookahead {
             }
         }
         best.1
+    }
+}
+
+/// The robot as the observation describes it.
+pub(crate) fn robot_of(obs: &Observation, world: &World) -> Robot {
+    Robot {
+        pos: obs.pos,
+        vel: obs.vel,
+        heading: obs.heading,
+        radius: obs.radius,
+        v_pref: obs.v_pref,
+        kinematics: world.kinematics,
+        max_rotation: world.max_rotation,
     }
 }

@@ -1,20 +1,24 @@
-//! The value network: SARL's attention architecture (CrowdNav `sarl.py`) written out for the
-//! Social A* state (6 robot features with v_pref, 5 per pedestrian).
+//! The value network: SARL's attention architecture (CrowdNav `sarl.py`). Its input widths are
+//! those of the configured [`FeatureLayout`]: Social A*'s state (6 robot features with v_pref,
+//! 5 per pedestrian) or SARL*'s CrowdNav state (6 + 7).
 //!
-//! Per pedestrian, e_i = mlp1([s, o_i]) (11→150→100, ReLU) and f_i = mlp2(e_i) (100→100→50);
+//! Per pedestrian, e_i = mlp1([s, o_i]) (11 or 13→150→100, ReLU) and f_i = mlp2(e_i) (100→100→50);
 //! attention scores α_i = mlp_att([e_i, mean_j e_j]) (200→100→100→1) go through a softmax masked
 //! to the real pedestrians; the head reads [s, Σ softmax(α)_i f_i] (56→150→100→100→1). With no
 //! pedestrian the attended feature is 0, never NaN.
 
-use crate::features::{StateBatch, HUMAN_DIM, ROBOT_DIM};
+use crate::features::{FeatureLayout, StateBatch};
 use candle_core::{DType, Device, Module, Result, Tensor, D};
 use candle_nn::{linear, Linear, VarBuilder};
 use serde::{Deserialize, Serialize};
 
-/// Layer widths. The defaults are SARL's.
+/// Layer widths and the input layout. The defaults are SARL's widths on Social A*'s state.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetworkConfig {
+    /// What the network reads (default `social_astar`; `sarl_star` for the SARL* baseline).
+    /// Records written before the field existed are Social A*'s.
+    pub layout: FeatureLayout,
     /// mlp1 hidden widths; the last is the embedding e_i (default [150, 100]).
     pub embed: Vec<usize>,
     /// mlp2 widths; the last is the feature f_i (default [100, 50]).
@@ -27,7 +31,13 @@ pub struct NetworkConfig {
 
 impl Default for NetworkConfig {
     fn default() -> Self {
-        Self { embed: vec![150, 100], feature: vec![100, 50], attention: vec![100, 100], head: vec![150, 100, 100] }
+        Self {
+            layout: FeatureLayout::SocialAStar,
+            embed: vec![150, 100],
+            feature: vec![100, 50],
+            attention: vec![100, 100],
+            head: vec![150, 100, 100],
+        }
     }
 }
 
@@ -97,6 +107,7 @@ pub struct ValueNet {
     pub mlp2: Mlp,
     pub attention: Mlp,
     pub head: Mlp,
+    layout: FeatureLayout,
     embed_dim: usize,
     feature_dim: usize,
 }
@@ -110,14 +121,21 @@ impl ValueNet {
         att.push(1);
         let mut head = cfg.head.clone();
         head.push(1);
+        let (rd, hd) = (cfg.layout.robot_dim(), cfg.layout.human_dim());
         Ok(Self {
-            mlp1: Mlp::new(ROBOT_DIM + HUMAN_DIM, &cfg.embed, true, vb.pp("mlp1"))?,
+            mlp1: Mlp::new(rd + hd, &cfg.embed, true, vb.pp("mlp1"))?,
             mlp2: Mlp::new(embed_dim, &cfg.feature, false, vb.pp("mlp2"))?,
             attention: Mlp::new(2 * embed_dim, &att, false, vb.pp("attention"))?,
-            head: Mlp::new(ROBOT_DIM + feature_dim, &head, false, vb.pp("head"))?,
+            head: Mlp::new(rd + feature_dim, &head, false, vb.pp("head"))?,
+            layout: cfg.layout,
             embed_dim,
             feature_dim,
         })
+    }
+
+    /// The input layout.
+    pub fn layout(&self) -> FeatureLayout {
+        self.layout
     }
 
     /// Width of the per-pedestrian embedding e_i.
@@ -130,24 +148,32 @@ impl ValueNet {
         self.feature_dim
     }
 
-    /// V for every state of `batch`, shape [B].
+    /// V for every state of `batch`, shape [B]; the batch must be in the network's layout.
     pub fn values(&self, batch: &StateBatch, device: &Device) -> Result<Tensor> {
+        if batch.layout() != self.layout {
+            return Err(candle_core::Error::Msg(format!(
+                "a {:?} state batch given to a {:?} network",
+                batch.layout(),
+                self.layout
+            )));
+        }
         let b = batch.len();
         let n = batch.slots();
-        let robot = Tensor::from_slice(&batch.robot, (b, ROBOT_DIM), device)?;
-        let humans = Tensor::from_slice(&batch.humans, (b, n, HUMAN_DIM), device)?;
+        let robot = Tensor::from_slice(&batch.robot, (b, batch.robot_dim()), device)?;
+        let humans = Tensor::from_slice(&batch.humans, (b, n, batch.human_dim()), device)?;
         let mask = Tensor::from_slice(&batch.mask, (b, n), device)?;
         self.forward(&robot, &humans, &mask)
     }
 
-    /// V for robot features [B, 6], pedestrian features [B, n, 5] and mask [B, n]; shape [B].
+    /// V for robot features [B, d_r], pedestrian features [B, n, d_h] and mask [B, n]; shape [B].
     pub fn forward(&self, robot: &Tensor, humans: &Tensor, mask: &Tensor) -> Result<Tensor> {
-        let (b, n, _) = humans.dims3()?;
+        let (b, n, hd) = humans.dims3()?;
+        let (_, rd) = robot.dims2()?;
         let attended = if n == 0 {
             Tensor::zeros((b, self.feature_dim), DType::F32, robot.device())?
         } else {
-            let s = robot.unsqueeze(1)?.broadcast_as((b, n, ROBOT_DIM))?;
-            let x = Tensor::cat(&[&s, humans], 2)?.reshape((b * n, ROBOT_DIM + HUMAN_DIM))?;
+            let s = robot.unsqueeze(1)?.broadcast_as((b, n, rd))?;
+            let x = Tensor::cat(&[&s, humans], 2)?.reshape((b * n, rd + hd))?;
             let e = self.mlp1.forward(&x)?; // [B·n, E]
             let f = self.mlp2.forward(&e)?.reshape((b, n, self.feature_dim))?;
             let e = e.reshape((b, n, self.embed_dim))?;

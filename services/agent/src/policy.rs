@@ -1,20 +1,25 @@
 //! A learned policy: the value network scored through the one-step lookahead, ε-greedy while
 //! training. It implements the simulator's [`Policy`] trait, so evaluation treats it like any
-//! baseline.
+//! baseline. A network in SARL*'s layout also gets SARL*'s costmap check
+//! ([`crate::sarl_star`]), and may score with the reward it was trained on
+//! ([`ValuePolicy::set_lookahead_reward`]) rather than the evaluation environment's.
 
 use crate::actions::{ActionConfig, ActionSet};
 use crate::dqn::Network;
 use crate::fastnet::{FastNet, Workspace};
-use crate::lookahead::Lookahead;
+use crate::features::FeatureLayout;
+use crate::lookahead::{robot_of, Lookahead};
+use crate::sarl_star;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use socialstar_sim::env::{stream_rng, Frame, Observation, Stream, World};
+use socialstar_sim::env::{stream_rng, Frame, Observation, RewardConfig, Stream, World};
 use socialstar_sim::policy::Policy;
 use socialstar_sim::robot::Action;
 use socialstar_sim::scenario::Kinematics;
 
-/// The value-based policy of Social A*. It scores with [`FastNet`], the allocation-free CPU
-/// forward pass (the candle network is the reference it is tested against).
+/// The value-based policy of Social A* (and of SARL*, by the network's layout). It scores with
+/// [`FastNet`], the allocation-free CPU forward pass (the candle network is the reference it is
+/// tested against).
 pub struct ValuePolicy {
     name: String,
     net: FastNet,
@@ -24,6 +29,11 @@ pub struct ValuePolicy {
     lookahead: Lookahead,
     values: Vec<f32>,
     reward_scale: f64,
+    /// The reward and γ the lookahead scores with instead of the world's (None: the world's).
+    lookahead_reward: Option<(RewardConfig, f64)>,
+    /// SARL*'s costmap check: how far ahead it looks (s); None for Social A*.
+    costmap_horizon: Option<f64>,
+    blocked: Vec<bool>,
     /// Probability of a random action.
     pub epsilon: f64,
     rng: ChaCha8Rng,
@@ -41,22 +51,48 @@ impl ValuePolicy {
         Ok(Self::new(name, FastNet::from_network(network)?, actions, slots, reward_scale))
     }
 
-    /// A policy named `name` over `net`, observing `slots` pedestrians.
+    /// A policy named `name` over `net`, observing `slots` pedestrians. A SARL*-layout network
+    /// gets the costmap check.
     pub fn new(name: &str, net: FastNet, actions: ActionConfig, slots: usize, reward_scale: f64) -> Self {
         let sets =
             vec![ActionSet::new(Kinematics::Unicycle, &actions), ActionSet::new(Kinematics::Holonomic, &actions)];
+        let layout = net.layout();
         Self {
             name: name.to_string(),
             net,
             workspace: Workspace::new(),
             actions,
             sets,
-            lookahead: Lookahead::new(slots),
+            lookahead: Lookahead::with_layout(slots, layout),
             values: Vec::new(),
             reward_scale,
+            lookahead_reward: None,
+            costmap_horizon: (layout == FeatureLayout::SarlStar).then_some(sarl_star::COSTMAP_HORIZON_S),
+            blocked: Vec::new(),
             epsilon: 0.0,
             rng: stream_rng(0, Stream::Exploration),
         }
+    }
+
+    /// Scores the lookahead with `reward` and discount γ = `gamma` (per second) instead of the
+    /// world's: a model acts on the reward it was trained with, whatever the evaluation pays.
+    pub fn set_lookahead_reward(&mut self, reward: RewardConfig, gamma: f64) {
+        self.lookahead_reward = Some((reward, gamma));
+    }
+
+    /// The costmap check's horizon (s), if the policy has one (SARL*).
+    pub fn costmap_horizon(&self) -> Option<f64> {
+        self.costmap_horizon
+    }
+
+    /// Turns the costmap check on (`Some(horizon_s)`) or off.
+    pub fn set_costmap_horizon(&mut self, horizon: Option<f64>) {
+        self.costmap_horizon = horizon;
+    }
+
+    /// The feature layout of the network.
+    pub fn layout(&self) -> FeatureLayout {
+        self.net.layout()
     }
 
     /// The weights the policy acts with.
@@ -97,7 +133,9 @@ impl ValuePolicy {
     }
 
     /// The chosen action's index and the action: random with probability ε, else the best
-    /// lookahead score. A network failure falls back to the reward alone.
+    /// lookahead score. A network failure falls back to the reward alone. With the costmap check
+    /// (SARL*) neither choice takes a dropped action, and with every action dropped the robot
+    /// rotates in place ([`sarl_star::escape`]).
     pub fn select(&mut self, obs: &Observation, world: &World) -> (usize, Action) {
         let set = match world.kinematics {
             Kinematics::Unicycle => &self.sets[0],
@@ -105,15 +143,32 @@ impl ValuePolicy {
         };
         let (_, axis) = Frame::toward(obs.pos, obs.local_goal, obs.heading);
         if self.epsilon > 0.0 && self.rng.random_bool(self.epsilon.clamp(0.0, 1.0)) {
-            let i = self.rng.random_range(0..set.len());
+            let Some(h) = self.costmap_horizon else {
+                let i = self.rng.random_range(0..set.len());
+                return (i, set.action(i, obs.v_pref, axis));
+            };
+            sarl_star::costmap_mask(world, &robot_of(obs, world), set, axis, h, &mut self.blocked);
+            let open = self.blocked.iter().filter(|b| !**b).count();
+            if open == 0 {
+                return sarl_star::escape(set, obs.v_pref, axis);
+            }
+            let k = self.rng.random_range(0..open);
+            let i = (0..set.len()).filter(|&i| !self.blocked[i]).nth(k).unwrap_or(0);
             return (i, set.action(i, obs.v_pref, axis));
         }
-        self.lookahead.expand(obs, world, set);
+        let (reward, discount) = match &self.lookahead_reward {
+            Some((r, gamma)) => (*r, gamma.powf(world.dt)),
+            None => (world.reward, world.step_discount()),
+        };
+        self.lookahead.expand_with(obs, world, set, &reward, self.costmap_horizon);
+        if self.lookahead.all_blocked() {
+            return sarl_star::escape(set, obs.v_pref, axis);
+        }
         if self.net.forward(&self.lookahead.batch, &mut self.workspace, &mut self.values).is_err() {
             self.values.clear();
             self.values.resize(set.len(), 0.0);
         }
-        let i = self.lookahead.best(&self.values, self.reward_scale, world.step_discount());
+        let i = self.lookahead.best(&self.values, self.reward_scale, discount);
         (i, set.action(i, obs.v_pref, axis))
     }
 }

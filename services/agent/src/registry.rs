@@ -1,16 +1,22 @@
 //! Policies by name, as the command line and the evaluator know them: the simulator's
 //! baselines and the learned policies loaded from checkpoints (default: the shipped model).
+//!
+//! A learned model's record says its feature layout. A SARL* model scores its lookahead with
+//! the reward, γ and reward scale it was trained with (from its record, or from the cluster's
+//! configuration for weights in flight), not with what the evaluation environment pays, and
+//! carries the costmap check.
 
 use crate::checkpoint::{self, CheckpointError};
 use crate::dqn::Network;
+use crate::features::FeatureLayout;
 use crate::policy::ValuePolicy;
 use candle_core::Device;
-use socialstar_sim::env::EnvConfig;
+use socialstar_sim::env::{EnvConfig, RewardConfig, RewardVariant};
 use socialstar_sim::policy::{baseline, Policy, BASELINES};
 use std::path::{Path, PathBuf};
 
 /// Learned policies and whether this version builds them.
-pub const LEARNED: [(&str, bool); 3] = [("social-astar", true), ("sarl-star", false), ("iarl", false)];
+pub const LEARNED: [(&str, bool); 3] = [("social-astar", true), ("sarl-star", true), ("iarl", false)];
 
 /// Why a policy could not be had.
 #[derive(Debug, thiserror::Error)]
@@ -18,12 +24,15 @@ pub enum PolicyError {
     #[error("unknown policy `{0}`; expected one of: social-astar, sarl-star, iarl, astar-follow, orca, sfm")]
     Unknown(String),
     #[error(
-        "policy `{0}` is reserved but not built yet in this version; available: social-astar, astar-follow, orca, sfm"
+        "policy `{0}` is reserved but not built yet in this version; available: social-astar, sarl-star, astar-follow, orca, sfm"
     )]
     NotBuilt(String),
     #[error("policy `{name}` is not learned and takes no checkpoint (got {path})")]
     NoCheckpointWanted { name: String, path: String },
-    #[error("no checkpoint given and no shipped model configs/models/{0}.safetensors found")]
+    #[error(
+        "no checkpoint given and no shipped model configs/models/{0}.safetensors found \
+         (pass --checkpoint FILE, or train one: see README.md)"
+    )]
     NoShippedModel(String),
     #[error("checkpoint {path}: {source}")]
     Checkpoint { path: String, source: CheckpointError },
@@ -31,6 +40,34 @@ pub enum PolicyError {
     WrongPolicy { path: String, found: String, name: String },
     #[error("checkpoint {path}: {source}")]
     Weights { path: String, source: candle_core::Error },
+    #[error(
+        "checkpoint {path}: a `{name}` model needs the `{expected:?}` feature layout, its record says `{found:?}`"
+    )]
+    WrongLayout { path: String, name: String, expected: FeatureLayout, found: FeatureLayout },
+    #[error("checkpoint {path}: the record's {key} is missing or invalid ({message}); a SARL* model scores with the reward it was trained on")]
+    TrainingReward { path: String, key: &'static str, message: String },
+}
+
+/// The layout a learned policy's model must have.
+pub fn layout_of(name: &str) -> Option<FeatureLayout> {
+    [FeatureLayout::SocialAStar, FeatureLayout::SarlStar].into_iter().find(|l| l.policy_name() == name)
+}
+
+/// The reward, γ and reward scale a SARL* model was trained with, from its record's `config`
+/// (`{"agent": …, "env": …}`, as every trainer writes it).
+fn training_reward(record: &checkpoint::CheckpointRecord, path: &str) -> Result<(RewardConfig, f64, f64), PolicyError> {
+    let bad = |key: &'static str, message: String| PolicyError::TrainingReward { path: path.to_string(), key, message };
+    let env = record.config.get("env").ok_or_else(|| bad("config.env", "absent".into()))?;
+    let reward: RewardConfig = serde_json::from_value(env.get("reward").cloned().unwrap_or_default())
+        .map_err(|e| bad("config.env.reward", e.to_string()))?;
+    if reward.variant != RewardVariant::Crowdnav {
+        return Err(bad("config.env.reward.variant", format!("{:?}, expected crowdnav", reward.variant)));
+    }
+    let gamma = env.get("gamma").and_then(|g| g.as_f64()).filter(|g| *g > 0.0 && *g <= 1.0);
+    let gamma = gamma.ok_or_else(|| bad("config.env.gamma", "expected a number in (0, 1]".into()))?;
+    let scale = record.config.pointer("/agent/dqn/reward_scale").and_then(|s| s.as_f64()).filter(|s| *s > 0.0);
+    let scale = scale.ok_or_else(|| bad("config.agent.dqn.reward_scale", "expected a number > 0".into()))?;
+    Ok((reward, gamma, scale))
 }
 
 /// Where the model shipped for `policy` lives: configs/models/<policy>.safetensors, looked up
@@ -61,7 +98,8 @@ pub fn check_name(name: &str) -> Result<(), PolicyError> {
     }
 }
 
-/// A learned policy from a checkpoint file (weights + its JSON record).
+/// A learned policy from a checkpoint file (weights + its JSON record). `reward_scale` is the
+/// caller's for Social A*; a SARL* model uses its record's reward, γ and scale.
 pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, reward_scale: f64) -> Result<ValuePolicy, PolicyError> {
     let shown = path.display().to_string();
     let (network, record) = checkpoint::load(path, &Device::Cpu)
@@ -69,12 +107,29 @@ pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, reward_scale: f64)
     if record.policy != name {
         return Err(PolicyError::WrongPolicy { path: shown, found: record.policy, name: name.to_string() });
     }
-    ValuePolicy::from_network(name, &network, record.actions, env.observed_humans, reward_scale)
-        .map_err(|source| PolicyError::Weights { path: shown, source })
+    if let Some(expected) = layout_of(name).filter(|l| *l != record.network.layout) {
+        return Err(PolicyError::WrongLayout {
+            path: shown,
+            name: name.to_string(),
+            expected,
+            found: record.network.layout,
+        });
+    }
+    let trained = match record.network.layout {
+        FeatureLayout::SarlStar => Some(training_reward(&record, &shown)?),
+        FeatureLayout::SocialAStar => None,
+    };
+    let scale = trained.map_or(reward_scale, |(_, _, s)| s);
+    let mut policy = ValuePolicy::from_network(name, &network, record.actions, env.observed_humans, scale)
+        .map_err(|source| PolicyError::Weights { path: shown, source })?;
+    if let Some((reward, gamma, _)) = trained {
+        policy.set_lookahead_reward(reward, gamma);
+    }
+    Ok(policy)
 }
 
-/// A learned policy from weights in memory (safetensors bytes) of the default architecture of
-/// `record_like`.
+/// A learned policy from weights in memory (safetensors bytes) of the architecture `network`,
+/// trained under `env` and `reward_scale` (a cluster's own configuration).
 pub fn from_bytes(
     name: &str,
     bytes: &[u8],
@@ -83,11 +138,23 @@ pub fn from_bytes(
     env: &EnvConfig,
     reward_scale: f64,
 ) -> Result<ValuePolicy, PolicyError> {
+    if let Some(expected) = layout_of(name).filter(|l| *l != network.layout) {
+        return Err(PolicyError::WrongLayout {
+            path: "received weights".into(),
+            name: name.to_string(),
+            expected,
+            found: network.layout,
+        });
+    }
     let wrap = |source| PolicyError::Checkpoint { path: "received weights".into(), source };
     let mut net = Network::new(network, &Device::Cpu, 0).map_err(|e| wrap(CheckpointError::Candle(e)))?;
     checkpoint::load_bytes(&mut net, bytes).map_err(wrap)?;
-    ValuePolicy::from_network(name, &net, actions.clone(), env.observed_humans, reward_scale)
-        .map_err(|source| PolicyError::Weights { path: "received weights".into(), source })
+    let mut policy = ValuePolicy::from_network(name, &net, actions.clone(), env.observed_humans, reward_scale)
+        .map_err(|source| PolicyError::Weights { path: "received weights".into(), source })?;
+    if network.layout == FeatureLayout::SarlStar {
+        policy.set_lookahead_reward(env.reward, env.gamma);
+    }
+    Ok(policy)
 }
 
 /// The policy named `name`; a learned one from `checkpoint` or the shipped model.

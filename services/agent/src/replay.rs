@@ -1,7 +1,7 @@
 //! Transitions (the wire type of `socialstar-proto`) and the replay memory: a capacity-bounded ring with uniform sampling, stored as
 //! flat arrays so that inserting and sampling allocate nothing.
 
-use crate::features::{StateBatch, HUMAN_DIM, ROBOT_DIM};
+use crate::features::{FeatureLayout, StateBatch};
 use rand::Rng;
 pub use socialstar_proto::Transition;
 use socialstar_sim::env::JointState;
@@ -36,11 +36,16 @@ pub struct TransitionBatch {
 }
 
 impl TransitionBatch {
-    /// An empty batch for states of `slots` pedestrians.
+    /// An empty batch for Social A* states of `slots` pedestrians.
     pub fn new(slots: usize) -> Self {
+        Self::with_layout(slots, FeatureLayout::SocialAStar)
+    }
+
+    /// An empty batch for states of `slots` pedestrians in `layout`.
+    pub fn with_layout(slots: usize, layout: FeatureLayout) -> Self {
         Self {
-            states: StateBatch::new(slots),
-            next_states: StateBatch::new(slots),
+            states: StateBatch::with_layout(slots, layout),
+            next_states: StateBatch::with_layout(slots, layout),
             rewards: Vec::new(),
             discounts: Vec::new(),
         }
@@ -87,12 +92,17 @@ pub struct ReplayMemory {
 }
 
 impl ReplayMemory {
-    /// A memory of `capacity` transitions with room for `slots` pedestrians per state.
+    /// A memory of `capacity` Social A* transitions with room for `slots` pedestrians per state.
     pub fn new(capacity: usize, slots: usize) -> Self {
+        Self::with_layout(capacity, slots, FeatureLayout::SocialAStar)
+    }
+
+    /// A memory of `capacity` transitions in `layout` with room for `slots` pedestrians each.
+    pub fn with_layout(capacity: usize, slots: usize, layout: FeatureLayout) -> Self {
         Self {
             capacity: capacity.max(1),
-            states: StateBatch::new(slots),
-            next_states: StateBatch::new(slots),
+            states: StateBatch::with_layout(slots, layout),
+            next_states: StateBatch::with_layout(slots, layout),
             rewards: Vec::new(),
             discounts: Vec::new(),
             head: 0,
@@ -131,8 +141,8 @@ impl ReplayMemory {
             self.discounts.push(discount);
         } else {
             let i = self.head;
-            write_slot(&mut self.states, i, &t.state);
-            write_slot(&mut self.next_states, i, &t.next_state);
+            self.states.write(i, &t.state);
+            self.next_states.write(i, &t.next_state);
             self.rewards[i] = t.reward;
             self.discounts[i] = discount;
         }
@@ -152,23 +162,6 @@ impl ReplayMemory {
             out.next_states.push_from(&self.next_states, i);
             out.rewards.push(self.rewards[i]);
             out.discounts.push(self.discounts[i]);
-        }
-    }
-}
-
-/// Overwrites slot `i` of `batch` with `state`.
-fn write_slot(batch: &mut StateBatch, i: usize, state: &JointState) {
-    let n = batch.slots();
-    batch.robot[i * ROBOT_DIM..(i + 1) * ROBOT_DIM].copy_from_slice(&state.robot);
-    let kept = state.humans.len().min(n);
-    for k in 0..n {
-        let at = (i * n + k) * HUMAN_DIM;
-        if k < kept {
-            batch.humans[at..at + HUMAN_DIM].copy_from_slice(&state.humans[k]);
-            batch.mask[i * n + k] = 1.0;
-        } else {
-            batch.humans[at..at + HUMAN_DIM].fill(0.0);
-            batch.mask[i * n + k] = 0.0;
         }
     }
 }

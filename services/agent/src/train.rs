@@ -6,6 +6,7 @@ use crate::actions::ActionConfig;
 use crate::checkpoint::{self, CheckpointError, CheckpointRecord};
 use crate::dqn::{DqnConfig, Network};
 use crate::fastnet::{FastNet, FastTrainer, TrainerConfig};
+use crate::features::FeatureLayout;
 use crate::model::NetworkConfig;
 use crate::policy::ValuePolicy;
 use crate::procedural::{self, ProceduralConfig};
@@ -53,6 +54,9 @@ pub struct TrainConfig {
     pub episodes: u64,
     /// Stop early after this much wall time (s; 0 = no limit).
     pub max_wall_time_s: f64,
+    /// Stop once this many environment steps are done (0 = no limit): a budget to match
+    /// between policies (SARL* gets Social A*'s).
+    pub max_env_steps: u64,
     pub epsilon: EpsilonSchedule,
     /// Transitions stored before the first update.
     pub warmup: usize,
@@ -82,6 +86,7 @@ impl Default for TrainConfig {
         Self {
             episodes: 6000,
             max_wall_time_s: 0.0,
+            max_env_steps: 0,
             epsilon: EpsilonSchedule::default(),
             warmup: 1000,
             updates_per_step: 1.0,
@@ -280,9 +285,9 @@ pub struct TrainSummary {
 /// Progress callback: called after every episode with the latest log row.
 pub type Progress<'a> = &'a mut dyn FnMut(&LogRow);
 
-/// Fills the joint state of the environment's current observation.
-fn observe(env: &Env, n: usize, out: &mut JointState) {
-    env.observation().joint_state(n, out);
+/// Fills the joint state of the environment's current observation in `layout`.
+fn observe(env: &Env, layout: FeatureLayout, n: usize, out: &mut JointState) {
+    layout.observe(env.observation(), env.world().kinematics, n, out);
 }
 
 /// Runs training into `out_dir` (checkpoints, train_log.csv). `policy_name` names the model.
@@ -305,8 +310,9 @@ pub fn train(
     let mut learner = FastTrainer::new(FastNet::from_network(&save_net)?, TrainerConfig::from(&cfg.dqn));
     let mut policy =
         ValuePolicy::new(policy_name, learner.online().clone(), cfg.actions.clone(), n, cfg.dqn.reward_scale);
-    let mut replay = ReplayMemory::new(cfg.dqn.replay_capacity, n);
-    let mut batch = TransitionBatch::new(n);
+    let layout = cfg.network.layout;
+    let mut replay = ReplayMemory::with_layout(cfg.dqn.replay_capacity, n, layout);
+    let mut batch = TransitionBatch::with_layout(n, layout);
     let mut sample_rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5a3b_1e00);
     let mut scenario_rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x0c3a_7105);
     let fixed = t.scenario.as_deref().map(Scenario::load).transpose().map_err(EnvError::from)?;
@@ -340,6 +346,9 @@ pub fn train(
         if t.max_wall_time_s > 0.0 && started.elapsed().as_secs_f64() > t.max_wall_time_s {
             break;
         }
+        if t.max_env_steps > 0 && env_steps >= t.max_env_steps {
+            break;
+        }
         let mut procedural_env;
         let env: &mut Env = match fixed_env.as_mut() {
             Some(e) => e,
@@ -355,10 +364,10 @@ pub fn train(
         let (mut ret, mut weight) = (0.0, 1.0);
         loop {
             policy.epsilon = t.epsilon.at(env_steps);
-            observe(env, n, &mut js);
+            observe(env, layout, n, &mut js);
             let (index, action) = policy.select(env.observation(), env.world());
             let step = env.step(action);
-            observe(env, n, &mut js_next);
+            observe(env, layout, n, &mut js_next);
             ret += weight * step.reward;
             weight *= discount;
             let stored = transition(&js, index, &step, &js_next, env.world().dt);

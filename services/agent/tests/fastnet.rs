@@ -15,8 +15,20 @@ use socialstar_agent::replay::TransitionBatch;
 fn configs() -> Vec<NetworkConfig> {
     vec![
         NetworkConfig::default(),
-        NetworkConfig { embed: vec![33, 17], feature: vec![9], attention: vec![], head: vec![13] },
-        NetworkConfig { embed: vec![24], feature: vec![19, 12, 7], attention: vec![11, 5], head: vec![] },
+        NetworkConfig {
+            embed: vec![33, 17],
+            feature: vec![9],
+            attention: vec![],
+            head: vec![13],
+            ..NetworkConfig::default()
+        },
+        NetworkConfig {
+            embed: vec![24],
+            feature: vec![19, 12, 7],
+            attention: vec![11, 5],
+            head: vec![],
+            ..NetworkConfig::default()
+        },
     ]
 }
 

@@ -224,7 +224,7 @@ fn train_loop(
     let publish_every = s.publish_every.max(1);
     let mut policy_version = learner.updates() / publish_every;
     let mut target_version = learner.updates() / a.dqn.target_update.max(1);
-    let mut batch = TransitionBatch::new(cfg.env.observed_humans);
+    let mut batch = TransitionBatch::with_layout(cfg.env.observed_humans, a.network.layout);
     let mut buf = Vec::new();
     let mut send =
         |kind: WeightsKind, version: u64, learner: &FastTrainer, env_steps: u64, buf: &mut Vec<u8>| -> Result<()> {
@@ -237,7 +237,7 @@ fn train_loop(
     let save = |learner: &FastTrainer, env_steps: u64| -> Result<()> {
         learner.online().write_into(&save_net)?;
         let record = CheckpointRecord {
-            policy: "social-astar".into(),
+            policy: a.network.layout.policy_name().into(),
             network: a.network.clone(),
             actions: a.actions.clone(),
             git_commit: cfg.git_commit.clone(),

@@ -38,10 +38,27 @@ pub fn stream_rng(seed: u64, stream: Stream) -> ChaCha8Rng {
     rng
 }
 
+/// Which reward function [`RewardConfig::evaluate`] computes. Both share the first three
+/// branches (collision, goal, timeout, in that order) so that an episode's outcome never depends
+/// on the variant; they differ in what a running step pays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RewardVariant {
+    /// Eq. 9: discomfort `discomfort_scale · (d_min − d_c)`, else the progress term.
+    #[default]
+    Paper,
+    /// CrowdNav's (`crowd_sim.py`), which SARL* trains with: discomfort
+    /// `discomfort_scale · (d_min − d_c) · Δt` (a rate per second), else 0 — no progress or
+    /// path-length term. [`RewardConfig::crowdnav`] gives its constants.
+    Crowdnav,
+}
+
 /// The constants of the reward (Eq. 9). Defaults are the paper's where it gives them.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RewardConfig {
+    /// The reward function (default: the paper's Eq. 9).
+    pub variant: RewardVariant,
     /// Reward for a collision with a pedestrian or an obstacle (paper: −400).
     pub collision: f64,
     /// Reward for reaching the goal (paper: +1500).
@@ -66,6 +83,7 @@ pub struct RewardConfig {
 impl Default for RewardConfig {
     fn default() -> Self {
         Self {
+            variant: RewardVariant::Paper,
             collision: -400.0,
             goal: 1500.0,
             timeout: -1500.0,
@@ -108,7 +126,24 @@ pub struct StepEvents {
 }
 
 impl RewardConfig {
-    /// Eq. 9, first matching branch: collision, goal, timeout, discomfort, progress.
+    /// CrowdNav's reward (`env.config`): +1 goal, −0.25 collision, 0 timeout, and
+    /// 0.5 · (d_min − 0.2) · Δt closer than 0.2 m. The goal radius stays ours (2r), so success
+    /// means the same thing for every policy evaluated.
+    pub fn crowdnav() -> Self {
+        Self {
+            variant: RewardVariant::Crowdnav,
+            collision: -0.25,
+            goal: 1.0,
+            timeout: 0.0,
+            discomfort_distance: 0.2,
+            discomfort_scale: 0.5,
+            alpha: 0.0,
+            ..Self::default()
+        }
+    }
+
+    /// The reward of one step, first matching branch: collision, goal, timeout, discomfort,
+    /// then the variant's running reward (Eq. 9's progress term, or CrowdNav's 0).
     pub fn evaluate(&self, e: &StepEvents, radius: f64, dt: f64, time_limit: f64) -> (f64, Outcome) {
         if e.d_min < 0.0 || e.hit_obstacle {
             (self.collision, Outcome::Collision)
@@ -117,7 +152,13 @@ impl RewardConfig {
         } else if e.time >= time_limit - 1e-9 {
             (self.timeout, Outcome::Timeout)
         } else if e.d_min < self.discomfort_distance {
-            (self.discomfort_scale * (e.d_min - self.discomfort_distance), Outcome::Running)
+            let penalty = self.discomfort_scale * (e.d_min - self.discomfort_distance);
+            match self.variant {
+                RewardVariant::Paper => (penalty, Outcome::Running),
+                RewardVariant::Crowdnav => (penalty * dt, Outcome::Running),
+            }
+        } else if self.variant == RewardVariant::Crowdnav {
+            (0.0, Outcome::Running)
         } else {
             let progress = self.alpha * (self.fov - e.theta_gl.abs()) * self.progress_time * dt * e.speed_ratio;
             (progress, Outcome::Running)
@@ -696,6 +737,27 @@ mod tests {
         assert!((rw - expected).abs() < 1e-12);
         // Facing away from the local goal costs.
         assert!(eval(StepEvents { theta_gl: 2.0, ..events() }).0 < 0.0);
+    }
+
+    #[test]
+    fn crowdnav_reward_branches() {
+        let cfg = RewardConfig::crowdnav();
+        let (r, dt, limit) = (0.3, 0.25, 25.0);
+        let eval = |e: StepEvents| cfg.evaluate(&e, r, dt, limit);
+        assert_eq!(eval(StepEvents { d_min: -0.01, ..events() }), (-0.25, Outcome::Collision));
+        assert_eq!(eval(StepEvents { hit_obstacle: true, ..events() }), (-0.25, Outcome::Collision));
+        assert_eq!(eval(StepEvents { d_g: 0.59, ..events() }), (1.0, Outcome::Success));
+        assert_eq!(eval(StepEvents { time: 25.0, d_min: 0.1, ..events() }), (0.0, Outcome::Timeout));
+        // Closer than 0.2 m: (d_min − 0.2) · 0.5 · Δt.
+        let (rw, o) = eval(StepEvents { d_min: 0.05, ..events() });
+        assert!((rw - (0.05 - 0.2) * 0.5 * 0.25).abs() < 1e-12 && o == Outcome::Running, "{rw}");
+        // Otherwise 0, whatever the heading and speed: no progress term.
+        assert_eq!(eval(StepEvents { d_min: 0.3, theta_gl: 2.0, ..events() }), (0.0, Outcome::Running));
+        assert_eq!(eval(StepEvents { speed_ratio: 1.0, ..events() }), (0.0, Outcome::Running));
+        // A config file that names only the variant keeps the paper's constants.
+        let named: RewardConfig = serde_json::from_str(r#"{"variant": "crowdnav"}"#).unwrap();
+        assert_eq!(named.variant, RewardVariant::Crowdnav);
+        assert_eq!(named.goal, 1500.0);
     }
 
     fn scenario(text: &str) -> Scenario {

@@ -5,7 +5,10 @@
 //! tagged with the policy version that acted — and one summary per episode, and applies new
 //! weights as they arrive, only after they have decoded and validated completely. In
 //! demonstrator mode an ORCA robot acts instead and the transitions carry Monte-Carlo returns
-//! (see [`demonstration`]) for imitation pre-training.
+//! (see [`demonstration`]) for imitation pre-training. With `demonstration_episodes` a worker
+//! does both in turn, as CrowdNav trains SARL: it demonstrates first, waits until the learner
+//! has regressed on the demonstrations for `demonstration_updates` updates, then acts with the
+//! policy. States are laid out as the configured network reads them (Social A* or SARL*).
 //!
 //! The simulation is synchronous and CPU-bound, so it runs on a blocking thread; the async side
 //! only owns the Zenoh declarations and waits for shutdown.
@@ -27,8 +30,8 @@ use socialstar_sim::env::{Env, EnvConfig, JointState, Outcome};
 use socialstar_sim::policy::baseline;
 use socialstar_sim::scenario::Scenario;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
-use std::time::Instant;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::{Duration, Instant};
 use zenoh::{Session, Wait};
 
 /// The worker's own settings (`[cluster.worker]`).
@@ -41,6 +44,17 @@ pub struct WorkerSettings {
     pub publish_batch: usize,
     /// Act with the ORCA demonstrator and publish Monte-Carlo returns instead of TD transitions.
     pub demonstrator: bool,
+    /// Demonstrate this many episodes first, then act with the policy (0 = none; imitation
+    /// learning then TD learning, as CrowdNav trains SARL).
+    pub demonstration_episodes: u64,
+    /// After its demonstrations, wait until the learner has made this many updates (the
+    /// imitation phase's regression) before acting with the policy. The demonstrations must hold
+    /// at least the replay's minimum size, or the learner never starts.
+    pub demonstration_updates: u64,
+    /// Take at most this many policy steps per learner update, counted from the worker's first
+    /// policy step (0 = unthrottled). Without it the workers outrun the learner (~10 steps per
+    /// update on 2 cores), and a budget in environment steps buys few updates.
+    pub steps_per_update: f64,
     /// Stop after this many episodes (0 = run until shut down).
     pub max_episodes: u64,
     /// Train on this scenario (name or file) instead of the procedural mix.
@@ -49,7 +63,16 @@ pub struct WorkerSettings {
 
 impl Default for WorkerSettings {
     fn default() -> Self {
-        Self { envs: 1, publish_batch: 32, demonstrator: false, max_episodes: 0, scenario: None }
+        Self {
+            envs: 1,
+            publish_batch: 32,
+            demonstrator: false,
+            demonstration_episodes: 0,
+            demonstration_updates: 0,
+            steps_per_update: 0.0,
+            max_episodes: 0,
+            scenario: None,
+        }
     }
 }
 
@@ -109,6 +132,8 @@ impl WorkerMetrics {
 #[derive(Default)]
 struct Inbox {
     weights: Mutex<Option<Weights>>,
+    /// Signalled on every arrival (a worker waiting for the imitation phase to end sleeps on it).
+    arrived: Condvar,
 }
 
 /// One environment with its episode in progress.
@@ -121,6 +146,8 @@ struct Slot {
     discounted: f64,
     total: f64,
     weight: f64,
+    /// Whether this episode is a demonstration.
+    demonstrating: bool,
     /// Demonstrator mode: (J_t, r_t, Δt) of the episode so far.
     demo: Vec<(JointState, f64, f32)>,
 }
@@ -174,6 +201,7 @@ pub async fn run(
                         if slot.as_ref().is_none_or(|old| w.version > old.version) {
                             *slot = Some(w);
                         }
+                        sink.arrived.notify_all();
                     }
                 }
                 Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
@@ -229,8 +257,11 @@ fn simulate(
     let n = cfg.env.observed_humans;
     let seed = mix(cfg.seed, &cfg.id);
     let device = candle_core::Device::Cpu;
+    let layout = a.network.layout;
     let mut scratch = Network::new(&a.network, &device, seed)?;
-    let mut policy = ValuePolicy::from_network("social-astar", &scratch, a.actions.clone(), n, a.dqn.reward_scale)?;
+    let mut policy =
+        ValuePolicy::from_network(layout.policy_name(), &scratch, a.actions.clone(), n, a.dqn.reward_scale)?;
+    let demonstrates = |started: u64| cfg.settings.demonstrator || started < cfg.settings.demonstration_episodes;
     let mut demonstrator = baseline("orca", cfg.env.orca, cfg.env.sfm).context("the ORCA demonstrator")?;
     let fixed = cfg.settings.scenario.as_deref().map(Scenario::load).transpose()?;
     let mut slots = Vec::new();
@@ -248,16 +279,39 @@ fn simulate(
             discounted: 0.0,
             total: 0.0,
             weight: 1.0,
+            demonstrating: demonstrates(k as u64),
             demo: Vec::new(),
         });
     }
-    let (mut version, mut global_steps) = (0u64, 0u64);
+    let (mut version, mut global_steps, mut learner_updates) = (0u64, 0u64, 0u64);
+    // (global steps, learner updates) at this worker's first policy step.
+    let mut rl_origin: Option<(u64, u64)> = None;
     let mut batch = TransitionBatch { worker: cfg.id.clone(), policy_version: 0, epsilon: 1.0, items: Vec::new() };
     let (mut js, mut js_next, mut buf) = (JointState::default(), JointState::default(), Vec::new());
     let mut finished = 0u64;
     let mut next_episode = cfg.settings.envs.max(1) as u64;
     while !stop.load(Ordering::Relaxed) {
         for slot in slots.iter_mut() {
+            if !slot.demonstrating {
+                // Imitation then TD: the first policy episode waits for the learner's regression.
+                if cfg.settings.demonstration_episodes > 0 {
+                    let need = cfg.settings.demonstration_updates;
+                    wait_for_learner(inbox, stop, &mut learner_updates, |u| u >= need);
+                }
+                // At most `steps_per_update` policy steps per learner update (counted from the
+                // first policy step), so the workers cannot spend the step budget unlearned.
+                if cfg.settings.steps_per_update > 0.0 {
+                    let (s0, u0) = *rl_origin.get_or_insert((global_steps, learner_updates));
+                    let taken = global_steps.saturating_sub(s0) as f64;
+                    let (ratio, slack) = (cfg.settings.steps_per_update, a.train.warmup.max(1) as f64);
+                    wait_for_learner(inbox, stop, &mut learner_updates, |u| {
+                        taken <= slack + ratio * u.saturating_sub(u0) as f64
+                    });
+                }
+                if stop.load(Ordering::Relaxed) {
+                    break;
+                }
+            }
             if let Some(w) = inbox.weights.lock().ok().and_then(|mut s| s.take()) {
                 match checkpoint::load_bytes(&mut scratch, &w.safetensors)
                     .map_err(anyhow::Error::from)
@@ -267,6 +321,7 @@ fn simulate(
                         policy.set_weights(&fast);
                         version = w.version;
                         global_steps = w.env_steps;
+                        learner_updates = learner_updates.max(w.learner_step);
                         metrics.weights_version.set(version as i64);
                     }
                     Err(e) => {
@@ -282,9 +337,9 @@ fn simulate(
             }
             policy.epsilon = epsilon;
             let env = &mut slot.env;
-            env.observation().joint_state(n, &mut js);
+            layout.observe(env.observation(), env.world().kinematics, n, &mut js);
             let started = Instant::now();
-            let (index, action) = if cfg.settings.demonstrator {
+            let (index, action) = if slot.demonstrating {
                 (0, demonstrator.act(env.observation(), env.world()))
             } else {
                 policy.select(env.observation(), env.world())
@@ -297,16 +352,16 @@ fn simulate(
             slot.discounted += slot.weight * step.reward;
             slot.total += step.reward;
             slot.weight *= env.world().step_discount();
-            if cfg.settings.demonstrator {
+            if slot.demonstrating {
                 slot.demo.push((js.clone(), step.reward, dt));
             } else {
-                env.observation().joint_state(n, &mut js_next);
+                layout.observe(env.observation(), env.world().kinematics, n, &mut js_next);
                 let transition = socialstar_agent::replay::transition(&js, index, &step, &js_next, dt as f64);
                 batch.items.push(TransitionItem { episode: slot.episode, step: slot.step, transition });
             }
             slot.step += 1;
             let done = step.terminated || step.truncated;
-            if done && cfg.settings.demonstrator {
+            if done && slot.demonstrating {
                 // Monte-Carlo returns, backwards through the episode.
                 let discount = env.world().step_discount();
                 let mut g = 0.0;
@@ -340,7 +395,7 @@ fn simulate(
                     steps: slot.step,
                     policy_version: version,
                     scenario: env.scenario().spec.name.clone(),
-                    demonstration: cfg.settings.demonstrator,
+                    demonstration: slot.demonstrating,
                 };
                 proto::encode_into(&summary, &mut buf);
                 publish_episode(&buf)?;
@@ -349,6 +404,7 @@ fn simulate(
                     return Ok(());
                 }
                 slot.episode = next_episode;
+                slot.demonstrating = demonstrates(next_episode);
                 next_episode += 1;
                 if !slot.fixed {
                     *env = Env::new(procedural::sample(&a.train.procedural, &mut slot.scenario_rng), cfg.env)?;
@@ -360,6 +416,22 @@ fn simulate(
         }
     }
     Ok(())
+}
+
+/// Blocks until `ready(learner updates)` or shutdown, reading the learner's update count from
+/// the newest weights in the inbox (without taking them). Timed, so that a shutdown is noticed
+/// while no weights arrive.
+fn wait_for_learner(inbox: &Inbox, stop: &AtomicBool, updates: &mut u64, ready: impl Fn(u64) -> bool) {
+    while !ready(*updates) && !stop.load(Ordering::Relaxed) {
+        let Ok(guard) = inbox.weights.lock() else { return };
+        if let Some(w) = guard.as_ref() {
+            *updates = (*updates).max(w.learner_step);
+            if ready(*updates) {
+                return;
+            }
+        }
+        let _ = inbox.arrived.wait_timeout(guard, Duration::from_millis(200));
+    }
 }
 
 /// The `outcome` label of an episode.
