@@ -3,8 +3,13 @@
 //! It answers `…/eval` queries — JSON in (a shipped scenario's name or a whole scenario file,
 //! a policy, episodes, seed, optionally a checkpoint or a weights version), metrics.json out, or
 //! `{"error": "..."}` naming what was wrong — within limits that keep a query from exhausting it.
+//! It takes every shipped scenario and every policy the command line takes (the baselines, and
+//! a learned policy with its shipped model or a checkpoint), so any row of `socialstar report`
+//! can be asked remotely with the same seeds and gets the same figures.
 //! It keeps the last few policy weights broadcast by the learner, so a query can name a version;
 //! and it periodically evaluates the newest weights, for Prometheus and an evaluation log.
+//! Broadcast weights are those of the policy the cluster trains (`trained_policy`): only that
+//! policy is ever run with them; any other learned policy uses its own model.
 
 use anyhow::Result;
 use prometheus::{GaugeVec, IntCounterVec, Opts, Registry};
@@ -38,6 +43,10 @@ pub struct EvaluatorSettings {
     pub log_path: Option<PathBuf>,
     /// Policy weight versions kept for queries that name one.
     pub keep_versions: usize,
+    /// The learned policy whose weights the learner broadcasts (default `social-astar`): queries
+    /// for it without a checkpoint use the newest weights received; other learned policies are
+    /// never run with those weights (they would not fit, or would mean another policy).
+    pub trained_policy: String,
     pub limits: EvalLimits,
 }
 
@@ -49,6 +58,7 @@ impl Default for EvaluatorSettings {
             periodic_episodes: 20,
             log_path: None,
             keep_versions: 8,
+            trained_policy: "social-astar".into(),
             limits: EvalLimits::default(),
         }
     }
@@ -114,11 +124,19 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
         _ => return Err("give exactly one of `scenario` and `scenario_toml`".into()),
     };
     let scale = cfg.agent.dqn.reward_scale;
+    let trained = cfg.settings.trained_policy.as_str();
     let mut policy: Box<dyn Policy + Send> = match (request.weights_version, &request.checkpoint) {
         (Some(v), _) => {
             registry::check_name(&request.policy).map_err(|e| e.to_string())?;
             if !registry::is_learned(&request.policy) {
                 return Err(format!("`weights_version` needs a learned policy, not `{}`", request.policy));
+            }
+            if request.policy != trained {
+                return Err(format!(
+                    "`weights_version` names weights of `{trained}` (the policy this cluster trains), not of `{}`; \
+                     give a `checkpoint` or no version for it",
+                    request.policy
+                ));
             }
             let bytes = versions.lock().map_err(|_| "weights store poisoned".to_string())?.get(&v).cloned();
             let bytes = bytes.ok_or_else(|| {
@@ -135,7 +153,7 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
         (None, None) => {
             let newest = versions.lock().ok().and_then(|v| v.iter().next_back().map(|(_, b)| b.clone()));
             match newest {
-                Some(bytes) if registry::is_learned(&request.policy) => Box::new(
+                Some(bytes) if request.policy == trained && registry::is_learned(&request.policy) => Box::new(
                     registry::from_bytes(
                         &request.policy,
                         &bytes,
@@ -229,7 +247,7 @@ pub async fn run(
                 let request = EvalRequest {
                     scenario: Some(cfg.settings.periodic_scenario.clone()),
                     scenario_toml: None,
-                    policy: "social-astar".into(),
+                    policy: cfg.settings.trained_policy.clone(),
                     episodes: cfg.settings.periodic_episodes,
                     seed: 1_000_000,
                     checkpoint: None,
@@ -237,7 +255,7 @@ pub async fn run(
                 };
                 let (c, v) = (cfg.clone(), versions.clone());
                 if let Ok(Ok(m)) = tokio::task::spawn_blocking(move || answer(&c, &v, &request)).await {
-                    metrics.success_rate.with_label_values(&[&m.scenario, "social-astar"]).set(m.success_rate);
+                    metrics.success_rate.with_label_values(&[&m.scenario, &m.policy]).set(m.success_rate);
                     if let Some(path) = &cfg.settings.log_path {
                         if let Err(e) = append_log(path, started.elapsed().as_secs_f64(), version, &m) {
                             tracing::warn!(error = %e, "could not write the evaluation log");
@@ -264,4 +282,85 @@ fn append_log(path: &Path, wall_s: f64, version: u64, m: &Metrics) -> std::io::R
         "{wall_s:.1},{version},{},{},{},{},{},{nav}",
         m.scenario, m.episodes, m.success_rate, m.collision_rate, m.timeout_rate
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use socialstar_sim::policy::BASELINES;
+
+    fn config() -> EvaluatorConfig {
+        EvaluatorConfig {
+            run: "test".into(),
+            env: EnvConfig::default(),
+            agent: AgentConfig::default(),
+            settings: EvaluatorSettings::default(),
+        }
+    }
+
+    fn request(scenario: &str, policy: &str) -> EvalRequest {
+        EvalRequest {
+            scenario: Some(scenario.into()),
+            scenario_toml: None,
+            policy: policy.into(),
+            episodes: 1,
+            seed: 0,
+            checkpoint: None,
+            weights_version: None,
+        }
+    }
+
+    fn no_weights() -> Versions {
+        Arc::new(Mutex::new(BTreeMap::new()))
+    }
+
+    /// What `socialstar report` runs can be asked remotely: every shipped scenario with every
+    /// baseline and the shipped Social A*.
+    #[test]
+    fn every_shipped_scenario_and_every_cli_policy_is_answered() {
+        let (cfg, v) = (config(), no_weights());
+        for (scenario, _) in SHIPPED {
+            for policy in BASELINES.iter().copied().chain(["social-astar"]) {
+                let m = answer(&cfg, &v, &request(scenario, policy))
+                    .unwrap_or_else(|e| panic!("{policy} on {scenario}: {e}"));
+                assert_eq!((m.scenario.as_str(), m.policy.as_str(), m.episodes), (scenario, policy, 1));
+            }
+        }
+    }
+
+    #[test]
+    fn policies_that_cannot_run_are_refused_by_name() {
+        let (cfg, v) = (config(), no_weights());
+        // sarl-star runs once it is built and its model is shipped; until then the reply says why.
+        let runs = registry::check_name("sarl-star").is_ok() && registry::shipped_model("sarl-star").is_some();
+        match answer(&cfg, &v, &request("paper_s4", "sarl-star")) {
+            Ok(m) => assert!(runs && m.policy == "sarl-star"),
+            Err(e) => assert!(!runs && e.contains("sarl-star"), "{e}"),
+        }
+        let e = answer(&cfg, &v, &request("paper_s4", "iarl")).unwrap_err();
+        assert!(e.contains("`iarl`") && e.contains("not built"), "{e}");
+        let e = answer(&cfg, &v, &request("paper_s4", "nope")).unwrap_err();
+        assert!(e.contains("unknown policy `nope`"), "{e}");
+        let e = answer(&cfg, &v, &request("paper_s9", "orca")).unwrap_err();
+        assert!(e.contains("unknown scenario `paper_s9`") && e.contains("paper_s4"), "{e}");
+    }
+
+    #[test]
+    fn broadcast_weights_serve_only_the_trained_policy() {
+        // Bytes that fit no network: a policy run with them fails, which shows who used them.
+        let v: Versions = Arc::new(Mutex::new(BTreeMap::from([(7, Arc::new(b"not safetensors".to_vec()))])));
+        let cfg = config();
+        let e = answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap_err();
+        assert!(e.contains("received weights"), "{e}");
+        // A cluster training another policy: social-astar keeps its shipped model.
+        let mut other = config();
+        other.settings.trained_policy = "sarl-star".into();
+        let m = answer(&other, &v, &request("paper_s1", "social-astar")).unwrap();
+        assert_eq!(m.policy, "social-astar");
+        let versioned = |policy: &str| EvalRequest { weights_version: Some(7), ..request("paper_s1", policy) };
+        let e = answer(&other, &v, &versioned("social-astar")).unwrap_err();
+        assert!(e.contains("not of `social-astar`"), "{e}");
+        let e = answer(&cfg, &v, &versioned("orca")).unwrap_err();
+        assert!(e.contains("needs a learned policy"), "{e}");
+    }
 }

@@ -2,7 +2,8 @@
 
 use std::path::PathBuf;
 
-/// Why a figure could not be written; always names the file.
+/// Why a figure, a table or the report could not be made; names the file, the table, the
+/// policy or the episode.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     /// The output's parent directory could not be created.
@@ -23,4 +24,22 @@ pub enum ReportError {
         #[source]
         source: std::io::Error,
     },
+    /// A table could not be written as CSV.
+    #[error("table {table}: {message}")]
+    Table { table: String, message: String },
+    /// A training log could not be read.
+    #[error("training log {path}: {message}")]
+    TrainLog { path: PathBuf, message: String },
+    /// A policy could not be built.
+    #[error("policy `{policy}`: {message}")]
+    Policy { policy: String, message: String },
+    /// A scenario could not be loaded or an environment built.
+    #[error("scenario `{scenario}`: {message}")]
+    Scenario { scenario: String, message: String },
+    /// An episode failed.
+    #[error("{policy} on {scenario}, seed {seed}: {message}")]
+    Episode { policy: String, scenario: String, seed: u64, message: String },
+    /// The report's settings are out of range.
+    #[error("{0}")]
+    Invalid(String),
 }

@@ -1,4 +1,5 @@
-//! socialstar-report: figures (SVG) and tables for evaluations and training runs.
+//! socialstar-report: figures (SVG) and tables for evaluations and training runs, and the
+//! paper's whole evaluation (`socialstar report`).
 //!
 //! The figures are written with `plotters`' SVG backend, which emits `<text>` elements and never
 //! loads a font, so they render anywhere (browser, `rsvg-convert`, Inkscape) and the crate needs no
@@ -16,13 +17,27 @@
 //! [`ReportError`] naming the file. Empty inputs (no frame, no pedestrian, no obstacle, no
 //! series) give an empty but valid figure, never a panic.
 //!
+//! The report itself:
+//!
+//! * [`comparison`] — runs every policy on the paper's scenarios and circle_crossing (episodes
+//!   in parallel, outputs independent of the thread count) and writes Tables 2–5, the summary,
+//!   the figures and `index.md`. Policies come in as factories, so this crate needs only the
+//!   simulator's `Policy` trait, not the learning code.
+//! * [`paper`] — the paper's published figures (Tables 2–5), transcribed.
+//! * [`table`] — a table as markdown and CSV.
+//! * [`train_log`] — reading `train_log.csv` for the reward curve.
+//!
 //! `cargo run -p socialstar-report --example paper_s4 -- [scenario] [out_dir] [policies]` renders
-//! all three for the non-learned baselines.
+//! all three figures for the non-learned baselines.
 
+pub mod comparison;
 mod error;
 pub mod figures;
 mod geom;
+pub mod paper;
 mod style;
+pub mod table;
+pub mod train_log;
 
 pub use error::ReportError;
 pub use figures::{curve_svg, distances_svg, trajectories_svg, DISCOMFORT_DISTANCE};
