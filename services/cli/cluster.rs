@@ -82,6 +82,14 @@ pub fn run(service: Service) -> Result<()> {
                     zargs.listen.push("tcp/0.0.0.0:7447".into());
                 }
                 let session = socialstar_runtime::open_session(&zargs).await?;
+                // The router sees every worker's liveliness token: it exports workers_alive (SPEC §7).
+                let workers = socialstar_runtime::prometheus::IntGauge::new(
+                    "socialstar_workers_alive",
+                    "Workers of this run holding a liveliness token",
+                )?;
+                let workers = socialstar_runtime::register(&registry, workers)?;
+                let key = socialstar_proto::keys::alive_service(&a.service.run, "worker");
+                let _workers = socialstar_runtime::count_liveliness(&session, key, workers).await?;
                 let _m = metrics(&a.service, &registry, &shutdown).await?;
                 tracing::info!(endpoints = ?socialstar_runtime::listening_endpoints(&session).await, "router up");
                 shutdown.clone().wait_owned().await;
