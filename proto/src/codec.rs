@@ -8,7 +8,9 @@
 //!                    integers, f32/f64 as 4/8 raw bytes), exactly to the end of the frame
 //! ```
 
-use crate::messages::{EpisodeSummary, SampleReply, SampleRequest, TransitionBatch, Weights};
+use crate::messages::{
+    EpisodeSummary, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, TransitionBatch, Weights,
+};
 use bincode::config::{Configuration, LittleEndian, Varint};
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -18,7 +20,8 @@ pub const MAGIC: [u8; 4] = *b"SSTR";
 
 /// The schema version every frame carries. Bump it on any change of a message's fields,
 /// their order or their types; `decode` rejects every other version.
-/// History: 1 first release; 2 `Weights::published_unix_ns`.
+/// History: 1 first release; 2 `Weights::published_unix_ns`, prioritized replay (`SampleReply`
+/// ids and weights, `PriorityUpdate`) and stream serving (`StreamDemand`).
 pub const SCHEMA_VERSION: u16 = 2;
 
 /// Bytes before the payload: magic, version, kind.
@@ -102,6 +105,36 @@ impl Message for SampleReply {
 
     fn size_hint(&self) -> usize {
         8 + self.transitions.iter().map(transition_size).sum::<usize>()
+    }
+}
+
+impl sealed::Sealed for PriorityUpdate {}
+impl Message for PriorityUpdate {
+    const KIND: u8 = 6;
+
+    fn check(&self) -> Result<(), DecodeError> {
+        if self.ids.len() == self.priorities.len() && self.priorities.iter().all(|p| p.is_finite() && *p >= 0.0) {
+            Ok(())
+        } else {
+            Err(DecodeError::Malformed { detail: "priorities must pair with ids and be finite and ≥ 0".into() })
+        }
+    }
+
+    fn size_hint(&self) -> usize {
+        8 + 12 * self.ids.len()
+    }
+}
+
+impl sealed::Sealed for StreamDemand {}
+impl Message for StreamDemand {
+    const KIND: u8 = 7;
+
+    fn check(&self) -> Result<(), DecodeError> {
+        if crate::keys::is_name(&self.learner) {
+            Ok(())
+        } else {
+            Err(DecodeError::Malformed { detail: format!("learner id {:?} is not a valid name", self.learner) })
+        }
     }
 }
 
@@ -246,7 +279,7 @@ mod tests {
     fn header_layout() {
         let bytes = encode(&SampleRequest { n: 300 });
         assert_eq!(&bytes[..4], b"SSTR");
-        assert_eq!(&bytes[4..6], &[1, 0]);
+        assert_eq!(&bytes[4..6], &[2, 0]);
         assert_eq!(bytes[6], SampleRequest::KIND);
         // 300 as a bincode varint: 251 marks a u16 that follows, little-endian.
         assert_eq!(&bytes[7..], &[251, 44, 1]);

@@ -109,7 +109,7 @@ fn name_problem(name: &str) -> Option<NameProblem> {
     None
 }
 
-fn is_name(name: &str) -> bool {
+pub(crate) fn is_name(name: &str) -> bool {
     name_problem(name).is_none()
 }
 
@@ -172,6 +172,27 @@ pub fn replay_sample(run: &str) -> String {
     format!("{PREFIX}/{run}/replay/sample")
 }
 
+/// `socialstar/<run>/replay/priorities`: the learner's `PriorityUpdate`s for prioritized replay.
+/// `run` must have passed [`check_name`].
+pub fn replay_priorities(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/replay/priorities")
+}
+
+/// `socialstar/<run>/replay/demand`: learners' `StreamDemand`s (stream serving). `run` must
+/// have passed [`check_name`].
+pub fn replay_demand(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/replay/demand")
+}
+
+/// `socialstar/<run>/replay/stream/<learner>`: the batches the replay streams to one learner
+/// (`SampleReply`s). Both names must have passed [`check_name`].
+pub fn replay_stream(run: &str, learner: &str) -> String {
+    debug_assert!(checked(&[run, learner]), "unchecked name in key: {run:?}, {learner:?}");
+    format!("{PREFIX}/{run}/replay/stream/{learner}")
+}
+
 /// `socialstar/<run>/eval`: the evaluator's queryable, JSON both ways (`EvalRequest`,
 /// `EvalReply`). `run` must have passed [`check_name`].
 pub fn eval(run: &str) -> String {
@@ -225,7 +246,8 @@ fn parse(key: &str) -> Option<Parsed<'_>> {
         ("transitions", Some(w), None) if is_name(w) => ("transitions", Some(w)),
         ("episodes", Some(w), None) if is_name(w) => ("episodes", Some(w)),
         ("weights", Some("policy" | "target"), None) => ("weights", None),
-        ("replay", Some("sample"), None) => ("replay", None),
+        ("replay", Some("sample" | "priorities" | "demand"), None) => ("replay", None),
+        ("replay", Some("stream"), Some(l)) if is_name(l) => ("replay", None),
         ("eval", None, None) => ("eval", None),
         ("alive", Some(s), Some(id)) if is_name(s) && is_name(id) => ("alive", None),
         _ => return None,
@@ -263,6 +285,12 @@ mod tests {
         assert_eq!(episodes_all("default"), "socialstar/default/episodes/*");
         assert_eq!(weights_policy("default"), "socialstar/default/weights/policy");
         assert_eq!(weights_target("default"), "socialstar/default/weights/target");
+        assert_eq!(replay_priorities("default"), "socialstar/default/replay/priorities");
+        assert_eq!(replay_demand("default"), "socialstar/default/replay/demand");
+        assert_eq!(replay_stream("default", "l1"), "socialstar/default/replay/stream/l1");
+        for k in [replay_priorities("r"), replay_demand("r"), replay_stream("r", "l1")] {
+            assert_eq!(kind_of(&k), "replay");
+        }
         assert_eq!(weights_all("default"), "socialstar/default/weights/*");
         assert_eq!(replay_sample("default"), "socialstar/default/replay/sample");
         assert_eq!(eval("default"), "socialstar/default/eval");

@@ -66,6 +66,7 @@ pub use eval::{
 };
 pub use keys::{check_name, KeyError};
 pub use messages::{
-    EpisodeSummary, SampleReply, SampleRequest, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind,
+    unix_ns_now, EpisodeSummary, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Transition, TransitionBatch,
+    TransitionItem, Weights, WeightsKind,
 };
 pub use socialstar_sim::env::{JointState, Outcome};

@@ -150,6 +150,29 @@ pub struct SampleReply {
     /// Transitions the replay has accepted since it started: the global environment step
     /// count that drives the ε schedule.
     pub inserted_total: u64,
+    /// Prioritized sampling: each transition's id (to send its new priority back in a
+    /// [`PriorityUpdate`]) and its importance-sampling weight. Both empty when sampling is uniform.
+    pub ids: Vec<u64>,
+    pub weights: Vec<f32>,
+}
+
+/// The learner's new priorities (|TD error|) for sampled transitions, on
+/// `keys::replay_priorities(run)`. Ids the replay has overwritten since are ignored.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PriorityUpdate {
+    pub ids: Vec<u64>,
+    pub priorities: Vec<f32>,
+}
+
+/// Stream serving: a learner's demand on `keys::replay_demand(run)`. `wanted_total` counts the
+/// batches of `n` transitions it has asked for since it started; the replay publishes batches
+/// on `keys::replay_stream(run, learner)` until it has served that many, as its limiter allows.
+/// A cumulative count, so a repeated demand never over-serves.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct StreamDemand {
+    pub learner: String,
+    pub n: u32,
+    pub wanted_total: u64,
 }
 
 /// `Vec<u8>` as one byte string instead of a sequence of `u8`: one copy each way, and on

@@ -3,8 +3,9 @@
 use proptest::collection::vec;
 use proptest::prelude::*;
 use socialstar_proto::{
-    decode, encode, encode_into, DecodeError, EpisodeSummary, Message, SampleReply, SampleRequest, Transition,
-    TransitionBatch, TransitionItem, Weights, WeightsKind, DECODE_REASONS, HEADER_LEN, SCHEMA_VERSION,
+    decode, encode, encode_into, DecodeError, EpisodeSummary, Message, PriorityUpdate, SampleReply, SampleRequest,
+    StreamDemand, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind, DECODE_REASONS, HEADER_LEN,
+    SCHEMA_VERSION,
 };
 use socialstar_sim::env::{JointState, Outcome};
 
@@ -129,14 +130,30 @@ proptest! {
     }
 
     #[test]
-    fn sample_reply_round_trips(transitions in vec(transition(), 0..6), inserted_total in any::<u64>()) {
+    fn sample_reply_round_trips(transitions in vec(transition(), 0..6), inserted_total in any::<u64>(), prioritized in any::<bool>()) {
         let policy_versions = (0..transitions.len() as u64).collect();
-        round_trip(&SampleReply { transitions, policy_versions, inserted_total })?;
+        let (ids, weights) = if prioritized {
+            ((0..transitions.len() as u64).map(|k| k * 7).collect(), vec![0.5; transitions.len()])
+        } else {
+            (Vec::new(), Vec::new())
+        };
+        round_trip(&SampleReply { transitions, policy_versions, inserted_total, ids, weights })?;
+    }
+
+    #[test]
+    fn priority_update_round_trips(pairs in vec((any::<u64>(), 0.0f32..1e6), 0..40)) {
+        let (ids, priorities) = pairs.into_iter().unzip();
+        round_trip(&PriorityUpdate { ids, priorities })?;
+    }
+
+    #[test]
+    fn stream_demand_round_trips(n in any::<u32>(), wanted_total in any::<u64>()) {
+        round_trip(&StreamDemand { learner: "learner-1".into(), n, wanted_total })?;
     }
 
     /// Random bytes, and random bytes behind a valid header, are refused, never a panic.
     #[test]
-    fn random_bytes_never_panic(bytes in vec(any::<u8>(), 0..512), kind in 1u8..=5) {
+    fn random_bytes_never_panic(bytes in vec(any::<u8>(), 0..512), kind in 1u8..=7) {
         let mut framed = b"SSTR".to_vec();
         framed.extend_from_slice(&SCHEMA_VERSION.to_le_bytes());
         framed.push(kind);
@@ -271,8 +288,25 @@ fn corrupt_weights_fail_the_checksum() {
 }
 
 #[test]
+fn inconsistent_priorities_and_bad_learner_ids_are_refused() {
+    let bad = PriorityUpdate { ids: vec![1, 2], priorities: vec![0.5] };
+    assert_eq!(reason(decode::<PriorityUpdate>(&encode(&bad))), "malformed");
+    let nan = PriorityUpdate { ids: vec![1], priorities: vec![f32::NAN] };
+    assert_eq!(reason(decode::<PriorityUpdate>(&encode(&nan))), "malformed");
+    let hostile = StreamDemand { learner: "a/**".into(), n: 64, wanted_total: 1 };
+    assert_eq!(reason(decode::<StreamDemand>(&encode(&hostile))), "malformed");
+}
+
+#[test]
 fn garbage_payload_is_malformed() {
-    let mut bytes = encode(&SampleReply { transitions: Vec::new(), policy_versions: Vec::new(), inserted_total: 0 });
+    let empty = SampleReply {
+        transitions: Vec::new(),
+        policy_versions: Vec::new(),
+        inserted_total: 0,
+        ids: Vec::new(),
+        weights: Vec::new(),
+    };
+    let mut bytes = encode(&empty);
     bytes.truncate(HEADER_LEN);
     bytes.extend_from_slice(&[0xff; 16]);
     assert_eq!(reason(decode::<SampleReply>(&bytes)), "malformed");

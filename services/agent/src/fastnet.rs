@@ -712,6 +712,8 @@ pub struct FastTrainer {
     ws: Workspace,
     y: Vec<f32>,
     dv: Vec<f32>,
+    /// |V(J) − y| per transition of the last batch (prioritized replay's new priorities).
+    td: Vec<f32>,
 }
 
 impl FastTrainer {
@@ -735,7 +737,13 @@ impl FastTrainer {
             ws: Workspace::new(),
             y: Vec::new(),
             dv: Vec::new(),
+            td: Vec::new(),
         }
+    }
+
+    /// |TD error| of each transition of the last update's batch, before the step.
+    pub fn td_errors(&self) -> &[f32] {
+        &self.td
     }
 
     /// The weights, configuration and update count of a candle learner (Adam restarts from zero
@@ -795,7 +803,11 @@ impl FastTrainer {
         if b == 0 {
             return Err(Error::Msg("fastnet: empty transition batch".into()));
         }
-        if batch.states.len() != b || batch.next_states.len() != b || batch.discounts.len() != b {
+        if batch.states.len() != b
+            || batch.next_states.len() != b
+            || batch.discounts.len() != b
+            || !(batch.weights.is_empty() || batch.weights.len() == b)
+        {
             return Err(Error::Msg("fastnet: transition batch parts differ in length".into()));
         }
         // y = r·scale + discount·V̂(J'), in candle's f32 operation order.
@@ -808,8 +820,9 @@ impl FastTrainer {
         let v = &self.ws.head[self.online.layers[HEAD].len() - 1][..b];
         let inv = (1.0 / b as f64) as f32;
         self.dv.clear();
+        self.td.clear();
         let mut loss = 0.0f64;
-        for (v, y) in v.iter().zip(&self.y) {
+        for (k, (v, y)) in v.iter().zip(&self.y).enumerate() {
             let diff = v - y;
             let (l, d) = match self.cfg.loss {
                 Loss::Mse => (diff * diff, diff * inv * 2.0),
@@ -819,8 +832,11 @@ impl FastTrainer {
                     (0.5 * q * q + (a - q), diff.clamp(-1.0, 1.0) * inv)
                 }
             };
-            loss += l as f64;
-            self.dv.push(d);
+            // Prioritized replay scales each term by its importance weight.
+            let w = batch.weights.get(k).copied().unwrap_or(1.0);
+            loss += (w * l) as f64;
+            self.dv.push(w * d);
+            self.td.push(diff.abs());
         }
         self.online.backward(&batch.states, &mut self.ws, &self.dv, &mut self.grads);
         Ok((loss / b as f64) as f32)

@@ -33,6 +33,8 @@ pub struct TransitionBatch {
     pub next_states: StateBatch,
     pub rewards: Vec<f32>,
     pub discounts: Vec<f32>,
+    /// Importance-sampling weights of prioritized replay, one per transition; empty = all 1.
+    pub weights: Vec<f32>,
 }
 
 impl TransitionBatch {
@@ -48,6 +50,7 @@ impl TransitionBatch {
             next_states: StateBatch::with_layout(slots, layout),
             rewards: Vec::new(),
             discounts: Vec::new(),
+            weights: Vec::new(),
         }
     }
 
@@ -57,6 +60,7 @@ impl TransitionBatch {
         self.next_states.clear();
         self.rewards.clear();
         self.discounts.clear();
+        self.weights.clear();
     }
 
     /// Number of transitions.

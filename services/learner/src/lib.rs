@@ -1,7 +1,8 @@
 //! socialstar-learner: the central learner of the training cluster.
 //!
-//! A prefetch task keeps up to `prefetch` batches queued from the replay's `…/replay/sample`
-//! queryable while the update thread trains the FastNet DDQN learner of the agent library on
+//! Up to `prefetch` batches wait queued — fetched from the replay's `…/replay/sample` queryable
+//! (several queries in flight) or streamed by the replay against a cumulative demand — while
+//! the update thread trains the FastNet DDQN learner of the agent library on
 //! them (TD(0) on V with a target network). Every K updates it publishes the policy weights on
 //! `…/weights/policy`, at every target reset (C updates) the target weights on
 //! `…/weights/target` — both with reliable, blocking delivery, since a dropped weights message
@@ -16,7 +17,9 @@ use socialstar_agent::dqn::Network;
 use socialstar_agent::fastnet::{FastNet, FastTrainer, TrainerConfig};
 use socialstar_agent::replay::TransitionBatch;
 use socialstar_agent::train::AgentConfig;
-use socialstar_proto::{self as proto, keys, SampleReply, SampleRequest, Weights, WeightsKind};
+use socialstar_proto::{
+    self as proto, keys, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Weights, WeightsKind,
+};
 use socialstar_runtime::ShutdownListener;
 use socialstar_sim::env::EnvConfig;
 use std::path::PathBuf;
@@ -33,10 +36,19 @@ pub struct LearnerSettings {
     pub publish_every: u64,
     /// M: updates between checkpoints (0 = only at shutdown).
     pub checkpoint_every: u64,
+    /// Also keep a copy of the checkpoint every this many updates in `checkpoint_dir/kept/`
+    /// (`updates-N.safetensors` + `.json`; 0 = none), for validation-based selection after
+    /// training (`socialstar train` picks the best).
+    pub keep_every: u64,
     /// Where checkpoints go (`latest.safetensors` + `.json`); resumed from on start.
     pub checkpoint_dir: PathBuf,
     /// Batches kept queued ahead of the update thread.
     pub prefetch: usize,
+    /// How batches arrive: `query` (the replay's queryable, `queries_in_flight` at once) or
+    /// `stream` (the replay pushes as many as the learner's cumulative demand asks for).
+    pub sampling: Sampling,
+    /// Sample queries kept in flight at once (each refills the queue as its reply arrives).
+    pub queries_in_flight: usize,
     /// Drop sampled transitions acted by a policy more than this many versions old (0 = keep).
     pub max_policy_lag: u64,
     /// Stop after this many updates (0 = run until shut down).
@@ -50,13 +62,24 @@ impl Default for LearnerSettings {
         Self {
             publish_every: 10,
             checkpoint_every: 5000,
+            keep_every: 0,
             checkpoint_dir: PathBuf::from("runs/cluster/checkpoints"),
             prefetch: 4,
+            sampling: Sampling::Query,
+            queries_in_flight: 2,
             max_policy_lag: 0,
             max_updates: 0,
             poll_ms: 10,
         }
     }
+}
+
+/// `[cluster.learner] sampling`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Sampling {
+    Query,
+    Stream,
 }
 
 /// Everything the learner runs with.
@@ -136,49 +159,81 @@ pub async fn run(
     let stop = Arc::new(AtomicBool::new(false));
     let current_version = Arc::new(AtomicU64::new(0));
 
-    // Prefetch: keep the queue full from the replay's queryable.
-    let (session2, run, n) = (session.clone(), cfg.run.clone(), cfg.agent.dqn.batch_size as u32);
-    let (stop2, rejected, poll) =
-        (stop.clone(), metrics.rejected.clone(), Duration::from_millis(cfg.settings.poll_ms.max(1)));
-    let prefetch = tokio::spawn(async move {
-        let request = proto::encode(&SampleRequest { n });
-        while !stop2.load(Ordering::Relaxed) {
-            let replies = match session2
-                .get(keys::replay_sample(&run))
-                .payload(request.clone())
-                .timeout(Duration::from_secs(2))
-                .await
-            {
-                Ok(r) => r,
-                Err(_) => {
-                    tokio::time::sleep(poll).await;
-                    continue;
-                }
-            };
-            let mut got = false;
-            while let Ok(reply) = replies.recv_async().await {
-                let Ok(sample) = reply.result() else { continue };
-                match proto::decode::<SampleReply>(&sample.payload().to_bytes()) {
+    let n = cfg.agent.dqn.batch_size as u32;
+    let mut prefetchers = Vec::new();
+    // Stream serving: the subscriber queues what the replay pushes; `wanted` (batches asked
+    // for since start) rises by one per batch taken, so `prefetch` stay in flight.
+    let learner_id = session.zid().to_string();
+    let wanted = Arc::new(AtomicU64::new(cfg.settings.prefetch.max(1) as u64));
+    let demand_pub = socialstar_runtime::reliable_publisher(&session, keys::replay_demand(&cfg.run)).await?;
+    let priorities_pub = socialstar_runtime::reliable_publisher(&session, keys::replay_priorities(&cfg.run)).await?;
+    let _stream = match cfg.settings.sampling {
+        Sampling::Query => {
+            // Several queries in flight, so one round trip's latency never idles the updates.
+            for _ in 0..cfg.settings.queries_in_flight.max(1) {
+                prefetchers.push(tokio::spawn(prefetch(
+                    session.clone(),
+                    cfg.run.clone(),
+                    SampleRequest { n },
+                    tx.clone(),
+                    stop.clone(),
+                    metrics.rejected.clone(),
+                    Duration::from_millis(cfg.settings.poll_ms.max(1)),
+                )));
+            }
+            None
+        }
+        Sampling::Stream => {
+            keys::check_name("learner id", &learner_id)?;
+            let (queue, rejected) = (tx.clone(), metrics.rejected.clone());
+            let sub = session
+                .declare_subscriber(keys::replay_stream(&cfg.run, &learner_id))
+                .callback(move |sample| match proto::decode::<SampleReply>(&sample.payload().to_bytes()) {
                     Ok(r) if !r.transitions.is_empty() => {
-                        got = true;
-                        if tx.send(r).await.is_err() {
-                            return;
+                        if queue.try_send(r).is_err() {
+                            rejected.with_label_values(&["replay", "overflow"]).inc();
                         }
                     }
                     Ok(_) => {}
                     Err(e) => rejected.with_label_values(&["replay", e.reason()]).inc(),
+                })
+                .await
+                .map_err(|e| anyhow::anyhow!("declaring the stream subscriber: {e}"))?;
+            // The demand is cumulative, so repeating it is harmless: a lost one (or a replay
+            // that restarted) is caught up within a second.
+            let (stop2, wanted2, id) = (stop.clone(), wanted.clone(), learner_id.clone());
+            let (session2, key) = (session.clone(), keys::replay_demand(&cfg.run));
+            prefetchers.push(tokio::spawn(async move {
+                while !stop2.load(Ordering::Relaxed) {
+                    let d = StreamDemand { learner: id.clone(), n, wanted_total: wanted2.load(Ordering::Relaxed) };
+                    let _ = session2.put(&key, proto::encode(&d)).await;
+                    tokio::time::sleep(Duration::from_secs(1)).await;
                 }
-            }
-            if !got {
-                tokio::time::sleep(poll).await;
-            }
+            }));
+            Some(sub)
         }
-    });
+    };
+    drop(tx);
+    let streaming = cfg.settings.sampling == Sampling::Stream;
+    let mut feedback = move |f: Feedback| -> Result<()> {
+        match f {
+            Feedback::Taken if streaming => {
+                let total = wanted.fetch_add(1, Ordering::Relaxed) + 1;
+                let d = StreamDemand { learner: learner_id.clone(), n, wanted_total: total };
+                demand_pub.put(proto::encode(&d)).wait().map_err(|e| anyhow::anyhow!("publishing demand: {e}"))
+            }
+            Feedback::Taken => Ok(()),
+            Feedback::Priorities(update) => priorities_pub
+                .put(proto::encode(&update))
+                .wait()
+                .map_err(|e| anyhow::anyhow!("publishing priorities: {e}")),
+        }
+    };
 
     let stop3 = stop.clone();
     let version = current_version.clone();
     let updater = tokio::task::spawn_blocking(move || {
-        train_loop(&cfg, rx, &stop3, &version, &metrics, &mut |kind, bytes| {
+        train_loop(&cfg, rx, &stop3, &version, &metrics, &mut feedback, &mut |kind, bytes| {
             let publisher = if kind == WeightsKind::Policy { &policy_pub } else { &target_pub };
             publisher.put(bytes.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing weights: {e}"))
         })
@@ -192,8 +247,59 @@ pub async fn run(
         }
     };
     stop.store(true, Ordering::Relaxed);
-    prefetch.abort();
+    for p in prefetchers {
+        p.abort();
+    }
     result.context("the update thread panicked")?
+}
+
+/// One prefetch loop: asks the replay for a batch, queues it, repeats until `stop`.
+async fn prefetch(
+    session: Session,
+    run: String,
+    request: SampleRequest,
+    tx: tokio::sync::mpsc::Sender<SampleReply>,
+    stop: Arc<AtomicBool>,
+    rejected: IntCounterVec,
+    poll: Duration,
+) {
+    let request = proto::encode(&request);
+    while !stop.load(Ordering::Relaxed) {
+        let replies =
+            match session.get(keys::replay_sample(&run)).payload(request.clone()).timeout(Duration::from_secs(2)).await
+            {
+                Ok(r) => r,
+                Err(_) => {
+                    tokio::time::sleep(poll).await;
+                    continue;
+                }
+            };
+        let mut got = false;
+        while let Ok(reply) = replies.recv_async().await {
+            let Ok(sample) = reply.result() else { continue };
+            match proto::decode::<SampleReply>(&sample.payload().to_bytes()) {
+                Ok(r) if !r.transitions.is_empty() => {
+                    got = true;
+                    if tx.send(r).await.is_err() {
+                        return;
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => rejected.with_label_values(&["replay", e.reason()]).inc(),
+            }
+        }
+        if !got {
+            tokio::time::sleep(poll).await;
+        }
+    }
+}
+
+/// What the update thread tells the replay besides weights.
+enum Feedback {
+    /// A batch was taken from the queue (stream serving asks for one more).
+    Taken,
+    /// New priorities for prioritized replay.
+    Priorities(PriorityUpdate),
 }
 
 fn train_loop(
@@ -202,6 +308,7 @@ fn train_loop(
     stop: &AtomicBool,
     version_out: &AtomicU64,
     metrics: &LearnerMetrics,
+    feedback: &mut dyn FnMut(Feedback) -> Result<()>,
     publish: &mut dyn FnMut(WeightsKind, &[u8]) -> Result<()>,
 ) -> Result<()> {
     let a = &cfg.agent;
@@ -260,15 +367,22 @@ fn train_loop(
         let reply = rx.blocking_recv();
         metrics.batch_wait_seconds.inc_by(waited.elapsed().as_secs_f64());
         let Some(reply) = reply else { break };
+        feedback(Feedback::Taken)?;
         env_steps = env_steps.max(reply.inserted_total);
         batch.clear();
-        for (t, v) in reply.transitions.iter().zip(&reply.policy_versions) {
+        let prioritized = reply.ids.len() == reply.transitions.len() && reply.weights.len() == reply.transitions.len();
+        let mut ids = Vec::new();
+        for (k, (t, v)) in reply.transitions.iter().zip(&reply.policy_versions).enumerate() {
             let lag = policy_version.saturating_sub(*v);
             metrics.policy_lag.observe(lag as f64);
             if s.max_policy_lag > 0 && lag > s.max_policy_lag {
                 continue;
             }
             batch.push(t, cfg.env.gamma, a.dqn.timeout_terminal);
+            if prioritized {
+                ids.push(reply.ids[k]);
+                batch.weights.push(reply.weights[k]);
+            }
         }
         if batch.is_empty() {
             continue;
@@ -276,6 +390,9 @@ fn train_loop(
         let t0 = Instant::now();
         let loss = learner.update(&batch)?;
         metrics.update_seconds.observe(t0.elapsed().as_secs_f64());
+        if prioritized {
+            feedback(Feedback::Priorities(PriorityUpdate { ids, priorities: learner.td_errors().to_vec() }))?;
+        }
         if !loss.is_finite() {
             anyhow::bail!("training diverged: non-finite loss at update {}", learner.updates());
         }
@@ -294,9 +411,24 @@ fn train_loop(
         if s.checkpoint_every > 0 && learner.updates() % s.checkpoint_every == 0 {
             save(&learner, env_steps)?;
         }
+        if s.keep_every > 0 && learner.updates() % s.keep_every == 0 {
+            save(&learner, env_steps)?;
+            keep(&latest, &s.checkpoint_dir.join("kept"), learner.updates())?;
+        }
         if s.max_updates > 0 && learner.updates() >= s.max_updates {
             break;
         }
     }
     save(&learner, env_steps)
+}
+
+/// Copies the checkpoint `latest` (weights and record) to `dir/updates-N.safetensors`.
+fn keep(latest: &std::path::Path, dir: &std::path::Path, updates: u64) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let to = dir.join(format!("updates-{updates:09}.safetensors"));
+    let pairs = [(latest.to_path_buf(), to.clone()), (checkpoint::record_path(latest), checkpoint::record_path(&to))];
+    for (from, to) in pairs {
+        std::fs::copy(&from, &to).with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))?;
+    }
+    Ok(())
 }

@@ -1,20 +1,37 @@
 //! socialstar-replay: the replay-buffer service of the training cluster.
 //!
 //! It subscribes to every worker's transitions, keeps the newest `capacity` of them (with the
-//! policy version that acted), and answers `…/replay/sample` queries with uniformly drawn
-//! batches. A Reverb-style samples-per-insert limiter keeps the learner from overfitting a
-//! small memory (it answers with an empty batch until enough new data has arrived); messages
-//! that do not decode, or whose worker id disagrees with their key, are counted and dropped.
+//! policy version that acted), and serves batches two ways: answering `…/replay/sample`
+//! queries, or streaming to a learner on `…/replay/stream/<learner>` as many batches as its
+//! cumulative `…/replay/demand` asks for (no round trip per batch). Sampling is uniform, or
+//! prioritized (proportional, with importance weights; the learner sends |TD error|s back on
+//! `…/replay/priorities`). A Reverb-style samples-per-insert limiter keeps the learner from
+//! overfitting a small memory (a query gets an empty batch, a stream waits, until enough new
+//! data has arrived); messages that do not decode, or whose worker id disagrees with their
+//! key, are counted and dropped.
+
+mod sumtree;
 
 use anyhow::Result;
 use prometheus::{IntCounter, IntCounterVec, IntGauge, Registry};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use socialstar_proto::{self as proto, keys, SampleReply, SampleRequest, Transition, TransitionBatch};
+use socialstar_proto::{
+    self as proto, keys, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Transition, TransitionBatch,
+};
 use socialstar_runtime::ShutdownListener;
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
+use sumtree::SumTree;
+use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Session;
+
+/// Learners a replay streams to at once; demands from more are refused (a bound on state that
+/// network input creates).
+pub const MAX_STREAM_LEARNERS: usize = 8;
+/// Batches streamed per wake-up before queries get their turn.
+const STREAM_BURST: usize = 8;
 
 /// `[cluster.replay]`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -31,11 +48,30 @@ pub struct ReplaySettings {
     pub error_buffer: f64,
     /// Largest batch one query may ask for.
     pub max_batch: u32,
+    /// Prioritized replay (proportional): P(i) ∝ (|δ_i| + ε)^α, importance weights
+    /// (N·P(i))^−β normalised by the batch's largest. Off: uniform sampling.
+    pub prioritized: bool,
+    /// α of prioritized replay (0 = uniform).
+    pub priority_alpha: f64,
+    /// β of the importance weights (1 = full correction).
+    pub priority_beta: f64,
+    /// ε added to every |δ| so that no transition becomes unreachable.
+    pub priority_epsilon: f64,
 }
 
 impl Default for ReplaySettings {
     fn default() -> Self {
-        Self { capacity: 50_000, min_size: 1000, samples_per_insert: 0.0, error_buffer: 64.0 * 1000.0, max_batch: 4096 }
+        Self {
+            capacity: 50_000,
+            min_size: 1000,
+            samples_per_insert: 0.0,
+            error_buffer: 64.0 * 1000.0,
+            max_batch: 4096,
+            prioritized: false,
+            priority_alpha: 0.6,
+            priority_beta: 0.4,
+            priority_epsilon: 1e-3,
+        }
     }
 }
 
@@ -45,6 +81,8 @@ pub struct ReplayMetrics {
     pub size: IntGauge,
     pub inserted: IntCounter,
     pub sampled: IntCounter,
+    /// Priorities received from the learner (prioritized replay).
+    pub priority_updates: IntCounter,
     pub rejected: IntCounterVec,
 }
 
@@ -54,11 +92,16 @@ impl ReplayMetrics {
             size: IntGauge::new("socialstar_replay_size", "Transitions stored")?,
             inserted: IntCounter::new("socialstar_replay_inserted_total", "Transitions inserted")?,
             sampled: IntCounter::new("socialstar_replay_sampled_total", "Transitions sampled")?,
+            priority_updates: IntCounter::new(
+                "socialstar_replay_priority_updates_total",
+                "Transition priorities received from the learner",
+            )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
         };
         registry.register(Box::new(m.size.clone()))?;
         registry.register(Box::new(m.inserted.clone()))?;
         registry.register(Box::new(m.sampled.clone()))?;
+        registry.register(Box::new(m.priority_updates.clone()))?;
         Ok(m)
     }
 }
@@ -68,10 +111,16 @@ impl ReplayMetrics {
 pub struct Memory {
     settings: ReplaySettings,
     items: Vec<(Transition, u64)>,
+    /// The id (insertion number) of each slot's transition.
+    ids: Vec<u64>,
     head: usize,
     inserted: u64,
     sampled: u64,
     rng: ChaCha8Rng,
+    /// Prioritized sampling: (|δ| + ε)^α per slot, and the largest |δ| + ε seen, which new
+    /// transitions get so that each is sampled at least once soon.
+    priorities: Option<SumTree>,
+    max_priority: f64,
 }
 
 impl Memory {
@@ -79,10 +128,13 @@ impl Memory {
         Self {
             settings,
             items: Vec::with_capacity(settings.capacity.min(1 << 20)),
+            ids: Vec::with_capacity(settings.capacity.min(1 << 20)),
             head: 0,
             inserted: 0,
             sampled: 0,
             rng: ChaCha8Rng::seed_from_u64(seed),
+            priorities: settings.prioritized.then(|| SumTree::new(settings.capacity.max(1))),
+            max_priority: 1.0,
         }
     }
 
@@ -106,8 +158,13 @@ impl Memory {
         let cap = self.settings.capacity.max(1);
         if self.items.len() < cap {
             self.items.push((t, version));
+            self.ids.push(self.inserted);
         } else {
             self.items[self.head] = (t, version);
+            self.ids[self.head] = self.inserted;
+        }
+        if let Some(tree) = &mut self.priorities {
+            tree.set(self.head, self.max_priority.powf(self.settings.priority_alpha));
         }
         self.head = (self.head + 1) % cap;
         self.inserted += 1;
@@ -127,23 +184,74 @@ impl Memory {
         (self.sampled + n) as f64 <= allowed
     }
 
-    /// `n` transitions drawn uniformly, or an empty reply when the limiter says wait.
+    /// `n` transitions drawn uniformly (or by priority), or an empty reply when the limiter
+    /// says wait.
     pub fn sample(&mut self, n: u32) -> SampleReply {
         let n = n.min(self.settings.max_batch);
-        let mut reply =
-            SampleReply { transitions: Vec::new(), policy_versions: Vec::new(), inserted_total: self.inserted };
+        let mut reply = SampleReply {
+            transitions: Vec::new(),
+            policy_versions: Vec::new(),
+            inserted_total: self.inserted,
+            ids: Vec::new(),
+            weights: Vec::new(),
+        };
         if n == 0 || !self.may_sample(n as u64) {
             return reply;
         }
         reply.transitions.reserve(n as usize);
-        for _ in 0..n {
-            let (t, v) = &self.items[self.rng.random_range(0..self.items.len())];
-            reply.transitions.push(t.clone());
-            reply.policy_versions.push(*v);
+        match &self.priorities {
+            None => {
+                for _ in 0..n {
+                    let (t, v) = &self.items[self.rng.random_range(0..self.items.len())];
+                    reply.transitions.push(t.clone());
+                    reply.policy_versions.push(*v);
+                }
+            }
+            Some(tree) => {
+                // Stratified: one draw from each of n equal slices of the priority mass.
+                let (total, len) = (tree.total(), self.items.len());
+                let slice = total / n as f64;
+                let mut largest = 0.0f64;
+                for k in 0..n {
+                    let slot = tree.find((k as f64 + self.rng.random::<f64>()) * slice).min(len - 1);
+                    let (t, v) = &self.items[slot];
+                    reply.transitions.push(t.clone());
+                    reply.policy_versions.push(*v);
+                    reply.ids.push(self.ids[slot]);
+                    let p = tree.get(slot) / total;
+                    let w = if p > 0.0 { (len as f64 * p).powf(-self.settings.priority_beta) } else { 0.0 };
+                    largest = largest.max(w);
+                    reply.weights.push(w as f32);
+                }
+                if largest > 0.0 {
+                    reply.weights.iter_mut().for_each(|w| *w = (*w as f64 / largest) as f32);
+                }
+            }
         }
         self.sampled += n as u64;
         reply
     }
+
+    /// New priorities from the learner; ids whose slot has been overwritten since are skipped.
+    pub fn update_priorities(&mut self, update: &PriorityUpdate) {
+        let Some(tree) = &mut self.priorities else { return };
+        let cap = self.settings.capacity.max(1) as u64;
+        for (id, delta) in update.ids.iter().zip(&update.priorities) {
+            let slot = (id % cap) as usize;
+            if self.ids.get(slot) == Some(id) {
+                let p = *delta as f64 + self.settings.priority_epsilon;
+                self.max_priority = self.max_priority.max(p);
+                tree.set(slot, p.powf(self.settings.priority_alpha));
+            }
+        }
+    }
+}
+
+/// What a streaming learner asked for and what it got.
+struct Demand {
+    n: u32,
+    wanted: u64,
+    served: u64,
 }
 
 /// Whether every number of a transition is finite and its crowd fits the protocol's bounds.
@@ -166,7 +274,10 @@ pub async fn run(
 ) -> Result<()> {
     keys::check_name("run", run)?;
     let memory = Arc::new(Mutex::new(Memory::new(settings, 0x002e_91a7)));
-    let (mem, m) = (memory.clone(), metrics.clone());
+    let demands: Arc<Mutex<HashMap<String, Demand>>> = Arc::default();
+    // Wakes the serving loop when a stream may have something to send.
+    let wake = Arc::new(tokio::sync::Notify::new());
+    let (mem, m, streams, woken) = (memory.clone(), metrics.clone(), demands.clone(), wake.clone());
     let _transitions = session
         .declare_subscriber(keys::transitions_all(run))
         .callback(move |sample| {
@@ -189,9 +300,45 @@ pub async fn run(
             }
             m.inserted.inc_by(count);
             m.size.set(mem.len() as i64);
+            if streams.lock().is_ok_and(|d| !d.is_empty()) {
+                woken.notify_one();
+            }
         })
         .await
         .map_err(|e| anyhow::anyhow!("declaring the transitions subscriber: {e}"))?;
+    let (mem, m) = (memory.clone(), metrics.clone());
+    let _priorities = session
+        .declare_subscriber(keys::replay_priorities(run))
+        .callback(move |sample| match proto::decode::<PriorityUpdate>(&sample.payload().to_bytes()) {
+            Ok(update) => {
+                if let Ok(mut mem) = mem.lock() {
+                    mem.update_priorities(&update);
+                    m.priority_updates.inc_by(update.ids.len() as u64);
+                }
+            }
+            Err(e) => m.rejected.with_label_values(&["replay", e.reason()]).inc(),
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the priorities subscriber: {e}"))?;
+    let (m, streams, woken) = (metrics.clone(), demands.clone(), wake.clone());
+    let _demand = session
+        .declare_subscriber(keys::replay_demand(run))
+        .callback(move |sample| {
+            let d = match proto::decode::<StreamDemand>(&sample.payload().to_bytes()) {
+                Ok(d) => d,
+                Err(e) => return m.rejected.with_label_values(&["replay", e.reason()]).inc(),
+            };
+            let Ok(mut streams) = streams.lock() else { return };
+            if !streams.contains_key(&d.learner) && streams.len() >= MAX_STREAM_LEARNERS {
+                return m.rejected.with_label_values(&["replay", "too_many_learners"]).inc();
+            }
+            let entry = streams.entry(d.learner).or_insert(Demand { n: d.n, wanted: 0, served: 0 });
+            entry.n = d.n;
+            entry.wanted = entry.wanted.max(d.wanted_total);
+            woken.notify_one();
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the demand subscriber: {e}"))?;
     let queryable = session
         .declare_queryable(keys::replay_sample(run))
         .await
@@ -201,11 +348,17 @@ pub async fn run(
         .declare_token(keys::alive(run, "replay", &session.zid().to_string()))
         .await
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
-    tracing::info!(run, capacity = settings.capacity, "replay started");
+    tracing::info!(run, capacity = settings.capacity, prioritized = settings.prioritized, "replay started");
     let mut buf = Vec::new();
     loop {
         tokio::select! {
             _ = shutdown.wait() => break,
+            _ = wake.notified() => {
+                if serve_streams(run, &session, &memory, &demands, &metrics, &mut buf).await {
+                    // More is owed and may be allowed: come back after the queries had a turn.
+                    wake.notify_one();
+                }
+            }
             query = queryable.recv_async() => {
                 let Ok(query) = query else { break };
                 let request = query.payload().map(|p| p.to_bytes().to_vec()).unwrap_or_default();
@@ -231,10 +384,50 @@ pub async fn run(
     Ok(())
 }
 
+/// Sends each streaming learner what it is owed, up to [`STREAM_BURST`] batches in all; true
+/// when more is owed and the limiter would let it through now.
+async fn serve_streams(
+    run: &str,
+    session: &Session,
+    memory: &Mutex<Memory>,
+    demands: &Mutex<HashMap<String, Demand>>,
+    metrics: &ReplayMetrics,
+    buf: &mut Vec<u8>,
+) -> bool {
+    for _ in 0..STREAM_BURST {
+        // One batch for the learner owed the most, taken under the locks, sent without them.
+        let next = {
+            let (Ok(mut mem), Ok(mut demands)) = (memory.lock(), demands.lock()) else { return false };
+            let owed = demands.iter_mut().filter(|(_, d)| d.served < d.wanted).max_by_key(|(_, d)| d.wanted - d.served);
+            match owed {
+                Some((learner, d)) if mem.may_sample(d.n.min(mem.settings.max_batch) as u64) => {
+                    let reply = mem.sample(d.n);
+                    d.served += 1;
+                    Some((learner.clone(), reply))
+                }
+                _ => None,
+            }
+        };
+        let Some((learner, reply)) = next else { return false };
+        metrics.sampled.inc_by(reply.transitions.len() as u64);
+        proto::encode_into(&reply, buf);
+        let sent = session
+            .put(keys::replay_stream(run, &learner), buf.clone())
+            .congestion_control(CongestionControl::Block)
+            .reliability(Reliability::Reliable)
+            .await;
+        if let Err(e) = sent {
+            tracing::warn!(error = %e, %learner, "could not stream a batch");
+        }
+    }
+    demands.lock().is_ok_and(|d| d.values().any(|d| d.served < d.wanted))
+        && memory.lock().is_ok_and(|m| m.may_sample(1))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use socialstar_proto::JointState;
+    use socialstar_proto::{JointState, PriorityUpdate};
 
     fn t(r: f32) -> Transition {
         let s = JointState { robot: [r; 6], humans: vec![] };
@@ -251,8 +444,14 @@ mod tests {
 
     #[test]
     fn ring_keeps_the_newest_and_the_limiter_holds_back() {
-        let settings =
-            ReplaySettings { capacity: 4, min_size: 2, samples_per_insert: 2.0, error_buffer: 0.0, max_batch: 16 };
+        let settings = ReplaySettings {
+            capacity: 4,
+            min_size: 2,
+            samples_per_insert: 2.0,
+            error_buffer: 0.0,
+            max_batch: 16,
+            ..ReplaySettings::default()
+        };
         let mut m = Memory::new(settings, 1);
         m.insert(t(0.0), 0);
         assert!(m.sample(1).transitions.is_empty(), "below min_size");
@@ -267,6 +466,46 @@ mod tests {
         assert!(r.transitions.is_empty() && r.inserted_total == 6, "the limiter waits for new data");
         m.insert(t(9.0), 9);
         assert_eq!(m.sample(2).policy_versions.len(), 2);
+    }
+
+    #[test]
+    fn prioritized_sampling_follows_the_priorities_and_weights_correct_for_it() {
+        let settings = ReplaySettings {
+            capacity: 4,
+            min_size: 1,
+            prioritized: true,
+            priority_alpha: 1.0,
+            priority_beta: 1.0,
+            priority_epsilon: 0.0,
+            ..ReplaySettings::default()
+        };
+        let mut m = Memory::new(settings, 3);
+        for k in 0..4 {
+            m.insert(t(k as f32), 0);
+        }
+        // Ids 0..4; give id 3 nine times the priority of each other.
+        m.update_priorities(&PriorityUpdate { ids: vec![0, 1, 2, 3], priorities: vec![1.0, 1.0, 1.0, 9.0] });
+        let reply = m.sample(1200);
+        let heavy = reply.ids.iter().filter(|&&id| id == 3).count() as f64 / 1200.0;
+        assert!((heavy - 0.75).abs() < 0.03, "id 3 drawn {heavy:.3} of the time, expected 0.75");
+        // w ∝ (N·P)^−1: the heavy one 1/9 of the others, normalised so the largest is 1.
+        for (id, w) in reply.ids.iter().zip(&reply.weights) {
+            let expected = if *id == 3 { 1.0 / 9.0 } else { 1.0 };
+            assert!((w - expected).abs() < 1e-5, "id {id}: weight {w}, expected {expected}");
+        }
+        // New transitions enter at the largest priority seen; stale ids are ignored.
+        m.insert(t(9.0), 0); // id 4 overwrites id 0's slot
+        m.update_priorities(&PriorityUpdate { ids: vec![0], priorities: vec![1000.0] });
+        assert_eq!(m.priorities.as_ref().map(|p| p.get(0)), Some(9.0), "id 0 is gone: its update is skipped");
+    }
+
+    #[test]
+    fn uniform_replies_carry_no_ids_or_weights() {
+        let mut m = Memory::new(ReplaySettings { capacity: 8, min_size: 1, ..ReplaySettings::default() }, 1);
+        m.insert(t(1.0), 0);
+        let r = m.sample(4);
+        assert_eq!(r.transitions.len(), 4);
+        assert!(r.ids.is_empty() && r.weights.is_empty());
     }
 
     #[test]

@@ -95,6 +95,8 @@ pub struct WorkerMetrics {
     pub episodes: IntCounterVec,
     pub weights_version: IntGauge,
     pub decision_seconds: Histogram,
+    /// Learner's publication to this worker acting with the weights (same-host clocks).
+    pub weights_latency_seconds: Histogram,
     pub transitions_published: IntCounter,
     pub rejected: IntCounterVec,
 }
@@ -113,6 +115,13 @@ impl WorkerMetrics {
                 HistogramOpts::new("socialstar_worker_decision_seconds", "Time to choose one action")
                     .buckets(vec![1e-4, 2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3, 8e-3, 1.6e-2, 5e-2]),
             )?,
+            weights_latency_seconds: Histogram::with_opts(
+                HistogramOpts::new(
+                    "socialstar_worker_weights_latency_seconds",
+                    "From the learner publishing policy weights to this worker acting with them",
+                )
+                .buckets(vec![1e-3, 2e-3, 5e-3, 1e-2, 1.5e-2, 2e-2, 3e-2, 5e-2, 0.1, 0.2, 0.5, 1.0]),
+            )?,
             transitions_published: IntCounter::new(
                 "socialstar_worker_transitions_published_total",
                 "Transitions published to the replay",
@@ -123,6 +132,7 @@ impl WorkerMetrics {
         registry.register(Box::new(m.episodes.clone()))?;
         registry.register(Box::new(m.weights_version.clone()))?;
         registry.register(Box::new(m.decision_seconds.clone()))?;
+        registry.register(Box::new(m.weights_latency_seconds.clone()))?;
         registry.register(Box::new(m.transitions_published.clone()))?;
         Ok(m)
     }
@@ -323,6 +333,7 @@ fn simulate(
                         global_steps = w.env_steps;
                         learner_updates = learner_updates.max(w.learner_step);
                         metrics.weights_version.set(version as i64);
+                        metrics.weights_latency_seconds.observe(w.age_seconds());
                     }
                     Err(e) => {
                         tracing::warn!(error = %e, "dropping weights that do not fit the network");
