@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use socialstar_agent::checkpoint;
-use socialstar_agent::train::{train, LogRow};
+use socialstar_agent::train::{train, LogRow, Validation, ValidationSet};
 use socialstar_sim::env::Env;
 use socialstar_sim::eval::{evaluate, Metrics};
 use socialstar_sim::scenario::Scenario;
@@ -103,15 +103,21 @@ pub fn run(args: TrainArgs) -> Result<()> {
         crate::train_cluster::run(&cfg, workers, out, &mut on_episode)?
     };
     bar.finish();
+    // The cluster keeps checkpoints along the way when asked (`cluster.learner.keep_every`):
+    // choose among them on the validation set, as the single-process loop does.
+    let kept = out.join("checkpoints").join("kept");
+    let (chosen, validation) =
+        if !args.single_process && kept.is_dir() { select_on_validation(&kept, chosen, &cfg)? } else { (chosen, None) };
     let log = out.join("train_log.csv");
     reward_curve(&log, &out.join("reward_curve.svg"))?;
     eprintln!("evaluating {} on circle_crossing", chosen.display());
     let metrics = final_evaluation(&chosen, &cfg, args.eval_episodes, &out.join("eval"))?;
     let mut record = checkpoint::load_record(&chosen)?;
-    record.evaluation = serde_json::json!({
-        "circle_crossing": metrics,
-        "validation": record.evaluation.get("validation").cloned().unwrap_or(serde_json::Value::Null),
-    });
+    let validation = match validation {
+        Some(v) => serde_json::json!(v),
+        None => record.evaluation.get("validation").cloned().unwrap_or(serde_json::Value::Null),
+    };
+    record.evaluation = serde_json::json!({ "circle_crossing": metrics, "validation": validation });
     let (net, _) = checkpoint::load(&chosen, &candle_core::Device::Cpu)?;
     checkpoint::save(&out.join("model.safetensors"), &net, &record)?;
     println!(
@@ -123,6 +129,36 @@ pub fn run(args: TrainArgs) -> Result<()> {
         out.join("model.safetensors").display()
     );
     Ok(())
+}
+
+/// The best of the kept checkpoints in `dir` and `last` by validation score (held-out seeds and
+/// scenarios, `agent.train.validation_*`), with its scores.
+fn select_on_validation(dir: &Path, last: PathBuf, cfg: &Config) -> Result<(PathBuf, Option<Validation>)> {
+    let mut candidates: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
+        .collect();
+    candidates.sort();
+    candidates.push(last);
+    let name = cfg.agent.network.layout.policy_name();
+    let mut set = ValidationSet::new(&cfg.agent, &cfg.env)?;
+    let mut best: Option<(PathBuf, Validation)> = None;
+    for path in candidates {
+        let mut policy = load_learned(name, &path, cfg)?;
+        let v = set.run(&mut policy)?;
+        eprintln!(
+            "validation {}: success {:.3}, collision {:.3}, score {:.3}",
+            path.display(),
+            v.success_rate,
+            v.collision_rate,
+            v.score()
+        );
+        if best.as_ref().is_none_or(|(_, b)| v.score() > b.score()) {
+            best = Some((path, v));
+        }
+    }
+    best.map(|(p, v)| (p, Some(v))).context("no checkpoint to validate")
 }
 
 /// Evaluates a checkpoint on circle_crossing's test seeds and writes metrics.json there.
