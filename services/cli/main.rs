@@ -6,6 +6,7 @@ mod config;
 mod eval;
 mod policies;
 mod query;
+mod report;
 mod train;
 mod train_cluster;
 
@@ -28,6 +29,8 @@ enum Command {
     Eval(eval::EvalArgs),
     /// Ask a running evaluator over Zenoh and print its JSON reply.
     Query(query::QueryArgs),
+    /// The paper's evaluation for every policy: Tables 2–5, figures and index.md.
+    Report(report::ReportArgs),
     #[command(flatten)]
     Service(cluster::Service),
 }
@@ -39,6 +42,7 @@ fn main() -> ExitCode {
         Command::Train(args) => train::run(args),
         Command::Eval(args) => eval::run(args),
         Command::Query(args) => query::run(args),
+        Command::Report(args) => report::run(args),
         Command::Service(s) => cluster::run(s),
     };
     match result {
