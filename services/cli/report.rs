@@ -107,8 +107,9 @@ pub fn run(args: ReportArgs) -> Result<()> {
     }
     println!("{}", outcome.verdict.replace("**", ""));
     println!(
-        "report: {} episodes on {threads} threads in {:.1} s; wrote {} files, read {}",
+        "report: {} episodes on {threads} thread{} in {:.1} s; wrote {} files, read {}",
         outcome.episodes,
+        if threads == 1 { "" } else { "s" },
         started.elapsed().as_secs_f64(),
         outcome.files.len(),
         args.out.join("index.md").display()
