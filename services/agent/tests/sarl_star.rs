@@ -327,3 +327,28 @@ fn imitation_lowers_the_monte_carlo_regression_loss() {
     assert!(after < 0.3 * before, "MC regression loss {before} → {after}");
     assert!(started.elapsed().as_secs() < 120, "took {:?}", started.elapsed());
 }
+
+#[test]
+fn lookahead_next_state_matches_the_environment_in_sarl_layout() {
+    // A standing pedestrian is propagated exactly, so J' of the taken action equals the
+    // environment's next observation in CrowdNav's layout (with the same local goal).
+    for kinematics in ["unicycle", "holonomic"] {
+        let mut env = room("[[crowd.humans]]\nstart = [1.5, 0.5]\nbehavior = \"static\"\n", kinematics);
+        let obs = env.reset(0).unwrap().clone();
+        let k = env.world().kinematics;
+        let set = ActionSet::new(k, &ActionConfig::default());
+        let mut la = Lookahead::with_layout(7, FeatureLayout::SarlStar);
+        la.expand_with(&obs, env.world(), &set, &RewardConfig::crowdnav(), Some(COSTMAP_HORIZON_S));
+        let i = 7;
+        let (_, axis) = socialstar_sim::env::Frame::toward(obs.pos, obs.local_goal, obs.heading);
+        env.step(set.action(i, obs.v_pref, axis));
+        let mut next = env.observation().clone();
+        next.local_goal = obs.local_goal;
+        let mut js = JointState::default();
+        FeatureLayout::SarlStar.observe(&next, k, 7, &mut js);
+        let mut expected = StateBatch::with_layout(7, FeatureLayout::SarlStar);
+        expected.push(&js);
+        assert!(close(&la.batch.robot[i * 6..(i + 1) * 6], &expected.robot), "{kinematics} robot");
+        assert!(close(&la.batch.humans[i * 49..(i + 1) * 49], &expected.humans), "{kinematics} humans");
+    }
+}
