@@ -8,13 +8,13 @@
 //!   (`socialstar_learner_batch_wait_seconds_total`), before and after the replay's warm-up;
 //! - policy lag (`socialstar_learner_policy_lag_versions`).
 //!
-//! `cargo bench -p socialstar-learner --bench broadcast [-- SECONDS [WORKERS]]`
+//! `cargo bench -p socialstar-learner --bench broadcast [-- SECONDS [WORKERS [query|stream]]]`
 
 use anyhow::{Context, Result};
 use prometheus::core::Collector;
 use prometheus::Histogram;
 use socialstar_agent::train::AgentConfig;
-use socialstar_learner::{LearnerConfig, LearnerMetrics, LearnerSettings};
+use socialstar_learner::{LearnerConfig, LearnerMetrics, LearnerSettings, Sampling};
 use socialstar_replay::{ReplayMetrics, ReplaySettings};
 use socialstar_runtime::{prometheus::Registry, shutdown_channel, Mode, ZenohArgs};
 use socialstar_sim::env::EnvConfig;
@@ -45,6 +45,15 @@ fn merged(histograms: &[Histogram]) -> (Vec<f64>, Vec<u64>, u64, f64) {
     (bounds, cumulative, count, sum)
 }
 
+/// Milliseconds, or "> largest bucket" when the quantile lies beyond it.
+fn ms(seconds: f64) -> String {
+    if seconds.is_finite() {
+        format!("{:.1} ms", 1e3 * seconds)
+    } else {
+        "> 1000 ms".into()
+    }
+}
+
 /// The q-quantile as Prometheus' `histogram_quantile` computes it (linear within a bucket).
 fn quantile(q: f64, bounds: &[f64], cumulative: &[u64], count: u64) -> f64 {
     let rank = q * count as f64;
@@ -64,6 +73,11 @@ async fn main() -> Result<()> {
     let mut args = std::env::args().skip(1).filter(|a| a != "--bench");
     let seconds: f64 = args.next().map(|s| s.parse()).transpose().context("SECONDS")?.unwrap_or(60.0);
     let workers: usize = args.next().map(|s| s.parse()).transpose().context("WORKERS")?.unwrap_or(8);
+    let sampling = match args.next().as_deref() {
+        None | Some("query") => Sampling::Query,
+        Some("stream") => Sampling::Stream,
+        Some(other) => anyhow::bail!("SAMPLING must be query or stream, not {other:?}"),
+    };
     let router = socialstar_runtime::open_session(&ZenohArgs {
         mode: Some(Mode::Router),
         listen: vec!["tcp/127.0.0.1:0".into()],
@@ -136,13 +150,13 @@ async fn main() -> Result<()> {
     }
 
     let (bounds, cumulative, count, sum) = merged(&latency);
-    println!("{workers} workers, {wall:.0} s, {updates} updates, {count} weight applications");
+    println!("{workers} workers, {sampling:?} sampling, {wall:.0} s, {updates} updates, {count} weight applications");
     if count > 0 {
         println!(
-            "publish → applied: p50 {:.1} ms, p99 {:.1} ms, mean {:.1} ms (targets: p50 ≤ 20 ms, p99 ≤ 100 ms)",
-            1e3 * quantile(0.5, &bounds, &cumulative, count),
-            1e3 * quantile(0.99, &bounds, &cumulative, count),
-            1e3 * sum / count as f64
+            "publish → applied: p50 {}, p99 {}, mean {} (targets: p50 ≤ 20 ms, p99 ≤ 100 ms)",
+            ms(quantile(0.5, &bounds, &cumulative, count)),
+            ms(quantile(0.99, &bounds, &cumulative, count)),
+            ms(sum / count as f64)
         );
     }
     println!("learner batch wait: {:.1} % of the whole run", 100.0 * wait / wall);
