@@ -8,7 +8,8 @@
 //! can be asked remotely with the same seeds and gets the same figures.
 //! It keeps the last few policy weights broadcast by the learner, so a query can name a version;
 //! and it periodically evaluates the newest weights, for Prometheus and an evaluation log.
-//! Broadcast weights are those of the policy the cluster trains (`trained_policy`): only that
+//! Broadcast weights are those of the policy the cluster trains (`trained_policy`, by default
+//! the policy of the configured network layout): only that
 //! policy is ever run with them; any other learned policy uses its own model.
 
 use anyhow::Result;
@@ -43,10 +44,11 @@ pub struct EvaluatorSettings {
     pub log_path: Option<PathBuf>,
     /// Policy weight versions kept for queries that name one.
     pub keep_versions: usize,
-    /// The learned policy whose weights the learner broadcasts (default `social-astar`): queries
-    /// for it without a checkpoint use the newest weights received; other learned policies are
-    /// never run with those weights (they would not fit, or would mean another policy).
-    pub trained_policy: String,
+    /// The learned policy whose weights the learner broadcasts (default: the policy of
+    /// `agent.network.layout`, as the learner names its checkpoints): queries for it without a
+    /// checkpoint use the newest weights received; other learned policies are never run with
+    /// those weights (they would not fit, or would mean another policy).
+    pub trained_policy: Option<String>,
     pub limits: EvalLimits,
 }
 
@@ -58,7 +60,7 @@ impl Default for EvaluatorSettings {
             periodic_episodes: 20,
             log_path: None,
             keep_versions: 8,
-            trained_policy: "social-astar".into(),
+            trained_policy: None,
             limits: EvalLimits::default(),
         }
     }
@@ -71,6 +73,13 @@ pub struct EvaluatorConfig {
     pub env: EnvConfig,
     pub agent: AgentConfig,
     pub settings: EvaluatorSettings,
+}
+
+impl EvaluatorConfig {
+    /// The policy the broadcast weights belong to.
+    pub fn trained_policy(&self) -> &str {
+        self.settings.trained_policy.as_deref().unwrap_or(self.agent.network.layout.policy_name())
+    }
 }
 
 /// The evaluator's metrics (SPEC §7).
@@ -124,7 +133,7 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
         _ => return Err("give exactly one of `scenario` and `scenario_toml`".into()),
     };
     let scale = cfg.agent.dqn.reward_scale;
-    let trained = cfg.settings.trained_policy.as_str();
+    let trained = cfg.trained_policy();
     let mut policy: Box<dyn Policy + Send> = match (request.weights_version, &request.checkpoint) {
         (Some(v), _) => {
             registry::check_name(&request.policy).map_err(|e| e.to_string())?;
@@ -247,7 +256,7 @@ pub async fn run(
                 let request = EvalRequest {
                     scenario: Some(cfg.settings.periodic_scenario.clone()),
                     scenario_toml: None,
-                    policy: cfg.settings.trained_policy.clone(),
+                    policy: cfg.trained_policy().to_string(),
                     episodes: cfg.settings.periodic_episodes,
                     seed: 1_000_000,
                     checkpoint: None,
@@ -350,11 +359,12 @@ mod tests {
         // Bytes that fit no network: a policy run with them fails, which shows who used them.
         let v: Versions = Arc::new(Mutex::new(BTreeMap::from([(7, Arc::new(b"not safetensors".to_vec()))])));
         let cfg = config();
+        assert_eq!(cfg.trained_policy(), "social-astar", "the default layout's policy");
         let e = answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap_err();
         assert!(e.contains("received weights"), "{e}");
         // A cluster training another policy: social-astar keeps its shipped model.
         let mut other = config();
-        other.settings.trained_policy = "sarl-star".into();
+        other.settings.trained_policy = Some("sarl-star".into());
         let m = answer(&other, &v, &request("paper_s1", "social-astar")).unwrap();
         assert_eq!(m.policy, "social-astar");
         let versioned = |policy: &str| EvalRequest { weights_version: Some(7), ..request("paper_s1", policy) };
