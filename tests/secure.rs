@@ -276,6 +276,19 @@ async fn open(config: &Path, endpoint: &str) -> Result<zenoh::Session, String> {
     }
 }
 
+/// [`open`] for a session that must get in: a client makes one connection attempt, which a
+/// router busy with the cluster on two cores can occasionally drop, so it is tried 3 times.
+async fn open_admitted(config: &Path, endpoint: &str) -> zenoh::Session {
+    let mut errors = Vec::new();
+    for _ in 0..3 {
+        match open(config, endpoint).await {
+            Ok(session) => return session,
+            Err(e) => errors.push(e),
+        }
+    }
+    panic!("{} could not connect: {errors:?}", config.display())
+}
+
 /// Publishes `allowed-<i>` from `allowed` and `denied-<i>` from `denied` on `key`, a round every
 /// 100 ms, until `sub` has received 5 `allowed` rounds after the first; returns what it got.
 /// Each round sends the denied message first, so by the time the later allowed ones arrive
@@ -408,7 +421,8 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
     // A worker's credentials may not ask the evaluator: the query reaches nobody (the
     // operator's just got through the same router, so a few seconds are plenty).
     let (ok, out, err) = query(&zcfg("worker"), "5");
-    assert!(!ok && err.contains("no evaluator answered"), "step 1e: a worker's query was answered: {out} {err}");
+    // (It fails as "no evaluator answered" or with the querier's own timeout reply.)
+    assert!(!ok && !out.contains("success_rate"), "step 1e: a worker's query was answered: {out} {err}");
     eprintln!("[secure test] 1e. a worker's query is not routed ({:.1} s)", t0.elapsed().as_secs_f64());
 
     let rt = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
@@ -450,9 +464,7 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
         ];
         // The control: the same construction with the right material opens.
         let control = client_config(tmp.path(), "control", &cert(&sec, "operator"), Some(("operator", &pw)));
-        let session =
-            open(&control, &endpoint).await.unwrap_or_else(|e| panic!("step 2: the control session failed: {e}"));
-        session.close().await.unwrap();
+        open_admitted(&control, &endpoint).await.close().await.unwrap();
         for (what, config) in &cases {
             if let Ok(session) = open(config, &endpoint).await {
                 let _ = session.close().await;
@@ -473,7 +485,7 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
         let as_user = |name: &'static str| {
             let path = sec.join(format!("{name}.json5"));
             let endpoint = endpoint.clone();
-            async move { open(&path, &endpoint).await.unwrap_or_else(|e| panic!("step 3: {name}'s session: {e}")) }
+            async move { open_admitted(&path, &endpoint).await }
         };
         // Four sessions: a session's own subscriber would get its puts without the router.
         let (worker, learner) = (as_user("worker").await, as_user("learner").await);
