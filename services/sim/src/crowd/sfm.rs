@@ -60,11 +60,29 @@
 //! Semi-implicit Euler per sub-step: `v += F dt`, `|v|` clamped to `max_speed_factor · v_pref`,
 //! `p += v dt`. Pairwise terms obey Newton's third law and are evaluated once per unordered pair.
 //! Nothing allocates in [`SocialForce::step`] after the first call with a given crowd size.
+//!
+//! The sub-step must stay short for stability, not only accuracy: at contact the body term
+//! `A_b e^{(r_ij − d)/B_b}` stiffens like a spring of `A_b/B_b` = 312 s⁻² and the contact spring
+//! adds 300 s⁻², so two discs in contact oscillate at ω = √(2 · 612) ≈ 35 s⁻¹, and semi-implicit
+//! Euler needs ω dt < 2: dt = 0.05 s gives 1.75, while 4 sub-steps of a 0.25 s decision (0.0625 s)
+//! would give 2.19 — unstable. Hence [`crate::crowd::MAX_SUBSTEP`].
+//!
+//! # Speed
+//!
+//! [`SocialForce::step`] keeps the agents in structure-of-arrays lanes and evaluates the pair,
+//! obstacle and integration terms with branch-free lane kernels (the private `lanes` module)
+//! that the compiler vectorises, compiled for the baseline target and again for AVX2 and
+//! AVX-512, chosen at run time. Each lane does exactly the operations of the scalar functions
+//! ([`SocialForce::force`] and its helpers, which remain the reference), in the same order and
+//! without fused multiply-adds, so every instruction set gives the same bits as the scalar code
+//! (tested, down to whole trajectories).
 
 use crate::crowd::Agent;
 use crate::geometry::Vec2;
 use crate::obstacles::ObstacleSet;
 use serde::{Deserialize, Serialize};
+
+mod lanes;
 
 /// Largest exponent fed to `exp`, so deep overlaps give large but finite forces.
 const MAX_EXPONENT: f64 = 30.0;
@@ -197,7 +215,8 @@ struct Derived {
 
 /// A finite, non-negative value or `fallback`.
 fn nonneg(x: f64, fallback: f64) -> f64 {
-    if x.is_finite() && x >= 0.0 {
+    // `x.is_finite() && x >= 0.0` in two comparisons.
+    if (0.0..f64::INFINITY).contains(&x) {
         x
     } else {
         fallback
@@ -362,21 +381,24 @@ fn finite_or_zero(v: Vec2) -> Vec2 {
 pub struct SocialForce {
     /// The parameters and the constants derived from them, boxed to keep the model small.
     consts: Box<(SfmParams, Derived)>,
-    /// Force on each agent (scratch).
-    forces: Vec<Vec2>,
-    /// Sanitised radius of each agent (scratch).
-    radii: Vec<f64>,
+    /// The instruction set the lane kernels run with (detected once).
+    isa: lanes::Isa,
     /// Per agent: sum of its group's member positions (itself included) and the member count.
     group_sum: Vec<(Vec2, u32)>,
+    /// One lane per unordered pair (scratch).
+    pair_lanes: Box<lanes::PairLanes>,
+    /// One lane per agent: its state and the forces on it (scratch).
+    agent_lanes: Box<lanes::AgentLanes>,
 }
 
 impl SocialForce {
     pub fn new(params: SfmParams) -> Self {
         Self {
             consts: Box::new((params, Derived::new(&params))),
-            forces: Vec::new(),
-            radii: Vec::new(),
+            isa: lanes::Isa::detect(),
             group_sum: Vec::new(),
+            pair_lanes: Box::default(),
+            agent_lanes: Box::default(),
         }
     }
 
@@ -501,40 +523,192 @@ impl SocialForce {
         if !(dt.is_finite() && dt > 0.0) {
             return;
         }
+        let k = &self.consts.1;
+        let n = agents.len();
+        let len = n.div_ceil(lanes::PAD) * lanes::PAD;
+        self.agent_lanes.resize(len);
+        // Structure of arrays, and the goal term.
+        {
+            let lanes::AgentLanes { px, py, vx, vy, r, vmax, fx, fy, .. } = &mut *self.agent_lanes;
+            let (px, py, vx, vy) = (&mut px[..n], &mut py[..n], &mut vx[..n], &mut vy[..n]);
+            let (r, vmax, fx, fy) = (&mut r[..n], &mut vmax[..n], &mut fx[..n], &mut fy[..n]);
+            for (i, a) in agents.iter_mut().enumerate() {
+                a.vel = finite_or_zero(a.vel);
+                (px[i], py[i]) = (a.pos.x, a.pos.y);
+                (vx[i], vy[i]) = (a.vel.x, a.vel.y);
+                r[i] = radius(a);
+                vmax[i] = k.max_speed_factor * nonneg(a.v_pref, 0.0);
+                let pref = preferred.get(i).copied().unwrap_or_else(Vec2::zeros);
+                let f = Self::goal_force(k, a.vel, pref);
+                (fx[i], fy[i]) = (f.x, f.y);
+            }
+        }
+        // Obstacles.
+        if k.obs_a > 0.0 && !obstacles.is_empty() {
+            self.obstacle_terms(agents, preferred, obstacles);
+        }
+        let k = &self.consts.1;
+        let l = &mut self.agent_lanes;
+        // The robot and other unmoved agents.
+        if !others.is_empty() {
+            for (i, a) in agents.iter().enumerate() {
+                let mut f = Vec2::new(l.fx[i], l.fy[i]);
+                for o in others {
+                    f += Self::pair(k, a.pos, a.vel, o.pos, finite_or_zero(o.vel), l.r[i] + radius(o));
+                }
+                (l.fx[i], l.fy[i]) = (f.x, f.y);
+            }
+        }
+        // Pairwise terms, once per unordered pair.
+        self.pair_forces(n);
+        let has_groups = groups.iter().take(n).any(Option::is_some);
+        if has_groups {
+            self.scatter_pairs::<true>(agents, groups);
+            self.group_forces(agents, preferred, groups);
+        } else {
+            self.scatter_pairs::<false>(agents, groups);
+        }
+        // Semi-implicit Euler with the speed clamp.
+        let l = &mut self.agent_lanes;
+        lanes::integrate(self.isa, l, dt);
+        let (px, py, vx, vy) = (&l.px[..n], &l.py[..n], &l.vx[..n], &l.vy[..n]);
+        for (i, a) in agents.iter_mut().enumerate() {
+            a.pos = Vec2::new(px[i], py[i]);
+            a.vel = Vec2::new(vx[i], vy[i]);
+        }
+    }
+
+    /// The obstacle term of every agent (positions, velocities and radii already in the lanes) into
+    /// `self.agent_lanes.ox`, `oy`, as [`Self::obstacle_force`] computes it, added to the forces
+    /// (which hold the goal term).
+    fn obstacle_terms(&mut self, agents: &[Agent], preferred: &[Vec2], obstacles: &ObstacleSet) {
+        let k = &self.consts.1;
+        let l = &mut self.agent_lanes;
+        if lanes::obstacles(self.isa, k, obstacles.polygons(), l) > 0 {
+            // Someone exactly on a boundary: the scalar reference backs off along the velocity.
+            for (i, a) in agents.iter().enumerate() {
+                let o = Self::obstacle_force(k, a.pos, a.vel, l.r[i], obstacles);
+                let pref = preferred.get(i).copied().unwrap_or_else(Vec2::zeros);
+                let f = Self::goal_force(k, a.vel, pref) + o;
+                (l.ox[i], l.oy[i], l.fx[i], l.fy[i]) = (o.x, o.y, f.x, f.y);
+            }
+        }
+    }
+
+    /// The pedestrian and body terms of every unordered pair (i < j, row by row) of the first
+    /// `n` agent lanes into `self.pair_lanes.fx`, `fy`, by the lane kernel.
+    fn pair_forces(&mut self, n: usize) {
+        let k = &self.consts.1;
+        let count = n * n.saturating_sub(1) / 2;
+        let len = count.div_ceil(lanes::PAD) * lanes::PAD;
+        let l = &mut self.pair_lanes;
+        let a = &self.agent_lanes;
+        l.resize(len);
+        if lanes::pairs(self.isa, k, a, l, n) > 0 {
+            // Coincident agents: the scalar reference picks a direction from the velocities.
+            for p in 0..count {
+                let f = lanes::pair_scalar(k, l.rx[p], l.ry[p], l.dvx[p], l.dvy[p], l.rsum[p]);
+                (l.fx[p], l.fy[p]) = (f.x, f.y);
+            }
+        }
+    }
+
+    /// Adds the pair forces of `self.pair_lanes` (and, with `GROUPS`, the group repulsion) to the
+    /// agents' forces, in the order of the scalar pair loop.
+    #[inline(always)]
+    fn scatter_pairs<const GROUPS: bool>(&mut self, agents: &[Agent], groups: &[Option<u32>]) {
+        let k = &self.consts.1;
+        let n = agents.len();
+        let l = &mut self.pair_lanes;
+        if GROUPS {
+            // The group repulsion joins each pair's force before it is accumulated.
+            let group_of = |i: usize| groups.get(i).copied().flatten();
+            let mut p = 0;
+            for i in 0..n {
+                let gi = group_of(i);
+                for j in i + 1..n {
+                    if gi.is_some() && gi == group_of(j) {
+                        let r = agents[i].pos - agents[j].pos;
+                        if r.norm_squared() <= k.grep_thr2 {
+                            let g = finite_or_zero(r * k.grep);
+                            l.fx[p] += g.x;
+                            l.fy[p] += g.y;
+                        }
+                    }
+                    p += 1;
+                }
+            }
+        }
+        lanes::scatter_pairs(l, &mut self.agent_lanes, n);
+    }
+
+    /// The scalar reference of [`Self::step`]: every term by [`Self::pair`] and
+    /// [`Self::obstacle_force`], the pair loop row by row. The lane kernels must reproduce it bit
+    /// for bit.
+    #[cfg(test)]
+    fn step_scalar(
+        &mut self,
+        agents: &mut [Agent],
+        preferred: &[Vec2],
+        groups: &[Option<u32>],
+        others: &[Agent],
+        obstacles: &ObstacleSet,
+        dt: f64,
+    ) {
+        if !(dt.is_finite() && dt > 0.0) {
+            return;
+        }
         let k = self.consts.1;
         let n = agents.len();
         for a in agents.iter_mut() {
             a.vel = finite_or_zero(a.vel);
         }
-        self.radii.clear();
-        self.radii.extend(agents.iter().map(radius));
-
-        // Goal, obstacle and "others" terms, per agent.
-        self.forces.clear();
-        self.forces.extend(agents.iter().zip(&self.radii).enumerate().map(|(i, (a, &r))| {
-            let pref = preferred.get(i).copied().unwrap_or_else(Vec2::zeros);
-            let mut f = Self::goal_force(&k, a.vel, pref);
-            f += Self::obstacle_force(&k, a.pos, a.vel, r, obstacles);
-            for o in others {
-                f += Self::pair(&k, a.pos, a.vel, o.pos, finite_or_zero(o.vel), r + radius(o));
+        let radii: Vec<f64> = agents.iter().map(radius).collect();
+        let mut forces: Vec<Vec2> = agents
+            .iter()
+            .zip(&radii)
+            .enumerate()
+            .map(|(i, (a, &r))| {
+                let pref = preferred.get(i).copied().unwrap_or_else(Vec2::zeros);
+                let mut f = Self::goal_force(&k, a.vel, pref);
+                f += Self::obstacle_force(&k, a.pos, a.vel, r, obstacles);
+                for o in others {
+                    f += Self::pair(&k, a.pos, a.vel, o.pos, finite_or_zero(o.vel), r + radius(o));
+                }
+                f
+            })
+            .collect();
+        let group_of = |i: usize| groups.get(i).copied().flatten();
+        for i in 0..n {
+            let ai = agents[i];
+            let gi = group_of(i);
+            let mut fi = Vec2::zeros();
+            for j in i + 1..n {
+                let aj = &agents[j];
+                let mut f = Self::pair(&k, ai.pos, ai.vel, aj.pos, aj.vel, radii[i] + radii[j]);
+                if gi.is_some() && gi == group_of(j) {
+                    let r = ai.pos - aj.pos;
+                    if r.norm_squared() <= k.grep_thr2 {
+                        f += finite_or_zero(r * k.grep);
+                    }
+                }
+                fi += f;
+                forces[j] -= f;
             }
-            f
-        }));
-
-        // Pairwise terms, once per unordered pair.
-        let has_groups = groups.iter().take(n).any(Option::is_some);
-        if has_groups {
-            self.pair_loop::<true>(agents, groups);
-        } else {
-            self.pair_loop::<false>(agents, groups);
+            forces[i] += fi;
         }
-        if has_groups {
+        // The group terms (shared with the fast path) act on the lanes' forces.
+        let l = &mut self.agent_lanes;
+        l.resize(n);
+        for (i, f) in forces.iter().enumerate() {
+            (l.fx[i], l.fy[i]) = (f.x, f.y);
+        }
+        if groups.iter().take(n).any(Option::is_some) {
             self.group_forces(agents, preferred, groups);
         }
-
-        // Semi-implicit Euler with the speed clamp.
-        for (a, f) in agents.iter_mut().zip(&self.forces) {
-            let mut v = a.vel + finite_or_zero(*f) * dt;
+        let l = &self.agent_lanes;
+        for (i, a) in agents.iter_mut().enumerate() {
+            let mut v = a.vel + finite_or_zero(Vec2::new(l.fx[i], l.fy[i])) * dt;
             let vmax = k.max_speed_factor * nonneg(a.v_pref, 0.0);
             let s2 = v.norm_squared();
             if s2 > vmax * vmax {
@@ -546,37 +720,7 @@ impl SocialForce {
         }
     }
 
-    /// Adds the pedestrian, body and (with `GROUPS`) group-repulsion terms of every unordered
-    /// pair to `self.forces`.
-    #[inline(always)]
-    fn pair_loop<const GROUPS: bool>(&mut self, agents: &[Agent], groups: &[Option<u32>]) {
-        let k = &self.consts.1;
-        let n = agents.len().min(self.forces.len()).min(self.radii.len());
-        let forces = &mut self.forces[..n];
-        let radii = &self.radii[..n];
-        let group_of = |i: usize| groups.get(i).copied().flatten();
-        for i in 0..n {
-            let ai = agents[i];
-            let ri = radii[i];
-            let gi = if GROUPS { group_of(i) } else { None };
-            let mut fi = Vec2::zeros();
-            for j in i + 1..n {
-                let aj = &agents[j];
-                let mut f = Self::pair(k, ai.pos, ai.vel, aj.pos, aj.vel, ri + radii[j]);
-                if GROUPS && gi.is_some() && gi == group_of(j) {
-                    let r = ai.pos - aj.pos;
-                    if r.norm_squared() <= k.grep_thr2 {
-                        f += finite_or_zero(r * k.grep);
-                    }
-                }
-                fi += f;
-                forces[j] -= f;
-            }
-            forces[i] += fi;
-        }
-    }
-
-    /// Coherence and gaze terms, added to `self.forces` (group repulsion is in the pair loop).
+    /// Coherence and gaze terms, added to the agents' forces (group repulsion is in the pair loop).
     fn group_forces(&mut self, agents: &[Agent], preferred: &[Vec2], groups: &[Option<u32>]) {
         let k = self.consts.1;
         let n = agents.len();
@@ -631,7 +775,9 @@ impl SocialForce {
                     }
                 }
             }
-            self.forces[i] += finite_or_zero(f);
+            let f = finite_or_zero(f);
+            self.agent_lanes.fx[i] += f.x;
+            self.agent_lanes.fy[i] += f.y;
         }
     }
 
@@ -739,6 +885,175 @@ mod tests {
 
     fn no_groups(n: usize) -> Vec<Option<u32>> {
         vec![None; n]
+    }
+
+    /// Every instruction set the lane kernels can run with on this CPU.
+    fn isas() -> Vec<lanes::Isa> {
+        let all = lanes::Isa::available();
+        println!("instruction sets tested: {all:?}");
+        all
+    }
+
+    /// Puts `agents` into the model's agent lanes, as `step` does.
+    fn load_lanes(m: &mut SocialForce, agents: &[Agent]) {
+        let l = &mut m.agent_lanes;
+        l.resize(agents.len().div_ceil(lanes::PAD) * lanes::PAD);
+        for (i, a) in agents.iter().enumerate() {
+            (l.px[i], l.py[i], l.vx[i], l.vy[i], l.r[i]) = (a.pos.x, a.pos.y, a.vel.x, a.vel.y, radius(a));
+        }
+    }
+
+    fn same_bits(a: Vec2, b: Vec2) -> bool {
+        a.x.to_bits() == b.x.to_bits() && a.y.to_bits() == b.y.to_bits()
+    }
+
+    #[test]
+    fn lane_math_is_the_scalar_math_bit_for_bit() {
+        for i in 0..=200_000 {
+            let x = -800.0 + 1600.0 * i as f64 / 200_000.0;
+            assert_eq!(lanes::exp_lane(x).to_bits(), fast_exp(x).to_bits(), "exp({x})");
+            let phi = std::f64::consts::PI * i as f64 / 200_000.0;
+            let (y, x) = (phi.sin().abs(), phi.cos());
+            assert_eq!(lanes::abs_atan2_lane(y, x).to_bits(), abs_atan2(y, x).to_bits(), "atan2({y}, {x})");
+        }
+        for x in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY, -700.0, 700.0, 1e300, -0.0] {
+            assert_eq!(lanes::exp_lane(x).to_bits(), fast_exp(x).to_bits(), "exp({x})");
+        }
+        for (y, x) in [(0.0, 0.0), (0.0, -1.0), (1.0, 0.0), (f64::NAN, 1.0), (1.0, f64::NAN), (0.0, f64::INFINITY)] {
+            assert_eq!(lanes::abs_atan2_lane(y, x).to_bits(), abs_atan2(y, x).to_bits(), "atan2({y}, {x})");
+        }
+    }
+
+    /// Agents scattered around and into `obstacles`, some coincident, on a vertex, on an edge,
+    /// overlapping or far away, with random velocities.
+    fn awkward_agents(rng: &mut ChaCha8Rng, n: usize) -> Vec<Agent> {
+        (0..n)
+            .map(|i| {
+                let mut a = agent(rng.random_range(-4.0..4.0), rng.random_range(-4.0..4.0));
+                a.vel = Vec2::new(rng.random_range(-1.5..1.5), rng.random_range(-1.5..1.5));
+                a.radius = rng.random_range(0.2..0.4);
+                match i % 9 {
+                    0 => a.pos = Vec2::new(-3.0, 1.9), // a wall's corner
+                    1 => a.pos = Vec2::new(0.5, 2.1),  // on the wall's top face
+                    2 => a.pos = Vec2::new(0.2, 2.0),  // inside the wall
+                    3 => a.pos = Vec2::new(20.0, -30.0),
+                    _ => {}
+                }
+                a
+            })
+            .collect()
+    }
+
+    fn awkward_obstacles() -> ObstacleSet {
+        ObstacleSet::new(vec![
+            Polygon::from_segment(Vec2::new(-3.0, 2.0), Vec2::new(3.0, 2.0), 0.2).unwrap(),
+            Polygon::new(vec![
+                Vec2::new(-1.0, -3.0),
+                Vec2::new(1.0, -3.0),
+                Vec2::new(1.0, -1.5),
+                Vec2::new(0.0, -2.2),
+                Vec2::new(-1.0, -1.5),
+            ])
+            .unwrap(),
+            Polygon::new(vec![Vec2::new(2.5, -1.0), Vec2::new(3.5, 0.5), Vec2::new(2.0, 0.2)]).unwrap(),
+            // Twelve vertices: more than the kernels unroll.
+            Polygon::new(
+                (0..12)
+                    .map(|i| {
+                        let a = std::f64::consts::TAU * i as f64 / 12.0;
+                        Vec2::new(-3.0 + 0.8 * a.cos(), -2.5 + 0.5 * a.sin())
+                    })
+                    .collect(),
+            )
+            .unwrap(),
+        ])
+    }
+
+    #[test]
+    fn obstacle_lanes_match_the_scalar_force_bit_for_bit() {
+        let obstacles = awkward_obstacles();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for isa in isas() {
+            let mut m = SocialForce::new(SfmParams::default());
+            m.isa = isa;
+            for round in 0..200 {
+                let mut agents = awkward_agents(&mut rng, 1 + round % 23);
+                if round == 7 {
+                    agents[0].pos = Vec2::new(f64::NAN, 0.0);
+                    agents[1].vel = Vec2::zeros(); // exactly on the boundary and at rest
+                }
+                load_lanes(&mut m, &agents);
+                m.obstacle_terms(&agents, &[], &obstacles);
+                for (i, a) in agents.iter().enumerate() {
+                    let want = SocialForce::obstacle_force(&m.consts.1, a.pos, a.vel, radius(a), &obstacles);
+                    let got = Vec2::new(m.agent_lanes.ox[i], m.agent_lanes.oy[i]);
+                    assert!(same_bits(got, want), "{isa:?} agent {a:?}: {got:?} vs {want:?}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn pair_lanes_match_the_scalar_pair_bit_for_bit() {
+        let mut rng = ChaCha8Rng::seed_from_u64(9);
+        for isa in isas() {
+            for params in
+                [SfmParams::default(), SfmParams { body_factor: 0.0, social_factor: 0.0, ..SfmParams::default() }]
+            {
+                let mut m = SocialForce::new(params);
+                m.isa = isa;
+                for round in 0..200 {
+                    let mut agents = awkward_agents(&mut rng, 1 + round % 23);
+                    if agents.len() > 5 {
+                        agents[5].pos = agents[4].pos; // coincident
+                        if round % 2 == 0 {
+                            agents[5].vel = agents[4].vel; // ... and at rest relative to each other
+                        }
+                    }
+                    load_lanes(&mut m, &agents);
+                    m.pair_forces(agents.len());
+                    let mut p = 0;
+                    for i in 0..agents.len() {
+                        for j in i + 1..agents.len() {
+                            let (a, b) = (&agents[i], &agents[j]);
+                            let want =
+                                SocialForce::pair(&m.consts.1, a.pos, a.vel, b.pos, b.vel, radius(a) + radius(b));
+                            let got = Vec2::new(m.pair_lanes.fx[p], m.pair_lanes.fy[p]);
+                            assert!(same_bits(got, want), "{isa:?} pair {a:?} {b:?}: {got:?} vs {want:?}");
+                            p += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn step_is_the_scalar_reference_bit_for_bit() {
+        // Walls, groups, a visible robot, crowds of every size up to 24, over whole episodes.
+        let obstacles = awkward_obstacles();
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        for isa in isas() {
+            for n in [1, 2, 3, 5, 7, 8, 9, 16, 24] {
+                let mut fast = SocialForce::new(SfmParams::default());
+                fast.isa = isa;
+                let mut reference = SocialForce::new(SfmParams::default());
+                let mut agents = awkward_agents(&mut rng, n);
+                let goals: Vec<Vec2> = agents.iter().map(|a| -a.pos).collect();
+                let groups: Vec<Option<u32>> = (0..n).map(|i| (i % 3 == 0).then_some((i % 2) as u32)).collect();
+                let robot = [Agent { vel: Vec2::new(0.5, 0.0), ..agent(-2.0, 0.0) }];
+                let mut expected = agents.clone();
+                for step in 0..300 {
+                    let preferred: Vec<Vec2> = agents.iter().zip(&goals).map(|(a, g)| toward(a, *g)).collect();
+                    let groups = if step % 2 == 0 { &groups[..] } else { &[] };
+                    fast.step(&mut agents, &preferred, groups, &robot, &obstacles, DT);
+                    reference.step_scalar(&mut expected, &preferred, groups, &robot, &obstacles, DT);
+                    for (a, b) in agents.iter().zip(&expected) {
+                        assert!(same_bits(a.pos, b.pos) && same_bits(a.vel, b.vel), "{isa:?} n {n} step {step}");
+                    }
+                }
+            }
+        }
     }
 
     #[test]
