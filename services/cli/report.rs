@@ -179,8 +179,17 @@ fn resolve(name: &str, given: Option<&Path>, cfg: &Config) -> Result<PolicyStatu
     let make = factory(name, Some(path.clone()), cfg);
     // Load it once here, so that a bad model is an error naming the file before any episode.
     make().map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("loading the model of `{name}`"))?;
+    // A zero in the record means "not recorded" (the cluster counts steps, not episodes).
     let summary = checkpoint::load_record(&path).ok().map(|r| {
-        format!("policy `{}`, {} env steps, {} episodes, training seed {}", r.policy, r.env_steps, r.episodes, r.seed)
+        let mut parts = vec![format!("policy `{}`", r.policy)];
+        if r.env_steps > 0 {
+            parts.push(format!("{} env steps", r.env_steps));
+        }
+        if r.episodes > 0 {
+            parts.push(format!("{} episodes", r.episodes));
+        }
+        parts.push(format!("training seed {}", r.seed));
+        parts.join(", ")
     });
     let train_log = socialstar_report::train_log::beside(&path).map(|log| {
         let shown_log = match given {

@@ -792,8 +792,8 @@ fn verdict(spec: &ReportSpec, runs: &Runs) -> String {
     };
     let (ka, kb) = (successes(ra), successes(rb));
     let (ta, tb) = (mean_time(ra), mean_time(rb));
-    let paired =
-        ra.iter().zip(rb).filter(|(x, y)| matches!((x.nav_time_s, y.nav_time_s), (Some(p), Some(q)) if p < q)).count();
+    let both: Vec<(f64, f64)> = ra.iter().zip(rb).filter_map(|(x, y)| Some((x.nav_time_s?, y.nav_time_s?))).collect();
+    let paired = both.iter().filter(|(p, q)| p < q).count();
     let faster = match (ta, tb) {
         (Some(p), Some(q)) => p < q,
         (Some(_), None) => true,
@@ -801,8 +801,9 @@ fn verdict(spec: &ReportSpec, runs: &Runs) -> String {
     };
     let time_text = match (ta, tb) {
         (Some(p), Some(q)) => format!(
-            "mean navigation time {p:.2} s against {q:.2} s over the successful trials; quicker in {paired} of {TRIALS} \
-             trials with the same seed"
+            "mean navigation time {p:.2} s against {q:.2} s over the successful trials; quicker in {paired} of the {} \
+             seeds both finished",
+            both.len()
         ),
         (Some(p), None) => format!("{p:.2} s against no successful SARL* trial"),
         (None, Some(q)) => format!("no successful Social A* trial against SARL*'s {q:.2} s"),
@@ -1251,6 +1252,90 @@ mod tests {
                 assert!(index.contains(&rel), "{rel} is not in index.md");
             }
         }
+    }
+
+    fn record(seed: u64, time: Option<f64>) -> EpisodeRecord {
+        EpisodeRecord {
+            seed,
+            outcome: if time.is_some() { Outcome::Success } else { Outcome::Collision },
+            nav_time_s: time,
+            path_length_m: 8.0,
+            min_distance_m: Some(0.5),
+            min_center_distance_m: Some(1.1),
+            steps: 80,
+            discomfort_steps: 0,
+            discounted_return: 0.0,
+            total_reward: 0.0,
+            trajectory: None,
+        }
+    }
+
+    /// The verdict on scenario 4 for Social A* and SARL* trials with these times (None: failed).
+    fn verdict_for(sa: [Option<f64>; 5], sarl: [Option<f64>; 5]) -> String {
+        let dir = tempfile::tempdir().unwrap();
+        let mut spec = spec(dir.path(), 1);
+        for e in &mut spec.policies[..2] {
+            let factory: PolicyFactory = Box::new(|| Err("not run in this test".into()));
+            e.status = PolicyStatus::Available { factory, model: None };
+        }
+        let mut runs = Runs { scenarios: Vec::new(), records: BTreeMap::new() };
+        for (p, times) in [(0, sa), (1, sarl)] {
+            runs.records.insert((p, 3), times.iter().enumerate().map(|(i, t)| record(i as u64, *t)).collect());
+        }
+        verdict(&spec, &runs)
+    }
+
+    #[test]
+    fn the_verdict_says_plainly_who_wins_on_scenario_4() {
+        let all = |t: f64| [Some(t); 5];
+        let v = verdict_for(all(18.0), all(30.0));
+        assert!(v.starts_with("**Yes in time; a tie in success"), "{v}");
+        assert!(v.contains("18.00 s against 30.00 s") && v.contains("quicker in 5 of the 5 seeds"), "{v}");
+        let v = verdict_for(all(18.0), [Some(30.0), None, None, Some(25.0), None]);
+        assert!(v.starts_with("**Yes: Social A* beats SARL* on scenario 4 in time and success.**"), "{v}");
+        assert!(v.contains("5/5 against 2/5"), "{v}");
+        let v = verdict_for(all(30.0), all(18.0));
+        assert!(v.starts_with("**No: Social A* is not quicker"), "{v}");
+        let v = verdict_for([Some(30.0), None, None, None, None], all(18.0));
+        assert!(v.starts_with("**No: SARL* beats Social A*"), "{v}");
+        let v = verdict_for([Some(10.0), None, None, None, None], all(18.0));
+        assert!(v.starts_with("**No: Social A* is quicker than SARL* on scenario 4 but succeeds less often"), "{v}");
+        let v = verdict_for([None; 5], [None; 5]);
+        assert!(v.starts_with("**No") && v.contains("neither reached the goal"), "{v}");
+    }
+
+    #[test]
+    fn the_quality_bar_compares_with_the_issues_thresholds() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut spec = spec(dir.path(), 1);
+        let factory: PolicyFactory = Box::new(|| Err("not run in this test".into()));
+        spec.policies[0].status = PolicyStatus::Available { factory, model: None };
+        let mut runs = Runs { scenarios: Vec::new(), records: BTreeMap::new() };
+        for s in 0..4 {
+            let mut recs: Vec<EpisodeRecord> = (0..5).map(|i| record(i, Some(17.0))).collect();
+            if s == 3 {
+                recs[1].nav_time_s = Some(18.5); // above Table 5's 18.00 s for trial 2
+            }
+            if s == 0 {
+                recs.iter_mut().for_each(|r| r.min_distance_m = Some(1.2));
+            }
+            runs.records.insert((0, s), recs);
+        }
+        let q = quality_bar(&spec, &runs);
+        let met = |scenario: &str, criterion: &str| {
+            q.iter().find(|c| c.scenario == scenario && c.criterion.starts_with(criterion)).and_then(|c| c.met)
+        };
+        assert_eq!(met("paper_s1", "minimum distance, edge"), Some(true));
+        assert_eq!(met("paper_s1", "minimum distance, centre"), None);
+        assert_eq!(met("paper_s1", "path length"), Some(true));
+        assert_eq!(met("paper_s1", "navigation time"), Some(true));
+        assert_eq!(met("paper_s2", "minimum distance, edge"), Some(false), "0.5 m < 0.89 m");
+        assert_eq!(met("paper_s3", "success"), Some(true));
+        assert_eq!(met("paper_s3", "time of trial i"), Some(true));
+        assert_eq!(met("paper_s4", "time of trial i"), Some(false));
+        assert_eq!(met("paper_s4", "mean time"), Some(true));
+        let table = quality_table(&q).markdown();
+        assert!(table.contains("| NOT met |") && table.contains("| met |"), "{table}");
     }
 
     #[test]
