@@ -9,8 +9,8 @@
 //! It keeps the last few policy weights broadcast by the learner, so a query can name a version;
 //! and it periodically evaluates the newest weights, for Prometheus and an evaluation log.
 //! Broadcast weights are those of the policy the cluster trains (`trained_policy`, by default
-//! the policy of the configured network layout): only that
-//! policy is ever run with them; any other learned policy uses its own model.
+//! the policy of the configured network layout): only that policy is ever run with them; any
+//! other learned policy uses its own model.
 
 use anyhow::Result;
 use prometheus::{GaugeVec, IntCounterVec, Opts, Registry};
