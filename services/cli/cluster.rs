@@ -101,7 +101,7 @@ pub fn run(service: Service) -> Result<()> {
                 let session = socialstar_runtime::open_session(&a.service.zenoh).await?;
                 let m = socialstar_replay::ReplayMetrics::register(&registry)?;
                 let _m = metrics(&a.service, &registry, &shutdown).await?;
-                socialstar_replay::run(&a.service.run, cfg.cluster.replay, session, m, shutdown).await
+                socialstar_replay::run(&a.service.run, cfg.cluster.replay.clone(), session, m, shutdown).await
             }
             Service::Learner(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;

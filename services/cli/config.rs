@@ -85,6 +85,7 @@ impl Config {
         }
         anyhow::ensure!(r.goal_offset_radii > 0.0, "`env.reward.goal_offset_radii` must be > 0");
         self.agent.validate().map_err(|m| anyhow::anyhow!("in [agent]: {m}"))?;
+        self.cluster.replay.validate().map_err(|m| anyhow::anyhow!("in [cluster.replay]: {m}"))?;
         Ok(())
     }
 }
@@ -103,5 +104,14 @@ mod tests {
         let err = Config::parse("[env]\nlookahed = 2.0\n", "x.toml").unwrap_err();
         let msg = format!("{err:#}");
         assert!(msg.contains("x.toml") && msg.contains("lookahed"), "{msg}");
+    }
+
+    #[test]
+    fn replay_settings_are_checked() {
+        let err = Config::parse("[cluster.replay]\nprioritized = true\npriority_alpha = 2.0\n", "y.toml").unwrap_err();
+        let msg = format!("{err:#}");
+        assert!(msg.contains("y.toml") && msg.contains("priority_alpha"), "{msg}");
+        let ok = Config::parse("[cluster.replay]\nprioritized = true\nsnapshot = \"r.snap\"\n", "z.toml").unwrap();
+        assert!(ok.cluster.replay.prioritized);
     }
 }

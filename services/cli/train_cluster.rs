@@ -48,7 +48,7 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
 
     let session = socialstar_runtime::open_session(&peer).await?;
     let metrics = socialstar_replay::ReplayMetrics::register(&Registry::new())?;
-    let mut replay = cfg.cluster.replay;
+    let mut replay = cfg.cluster.replay.clone();
     replay.capacity = cfg.agent.dqn.replay_capacity;
     replay.min_size = replay.min_size.max(cfg.agent.train.warmup);
     tasks.spawn(socialstar_replay::run(RUN, replay, session, metrics, shutdown.clone()));

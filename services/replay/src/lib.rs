@@ -12,7 +12,7 @@
 
 mod sumtree;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use prometheus::{IntCounter, IntCounterVec, IntGauge, Registry};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -34,7 +34,7 @@ pub const MAX_STREAM_LEARNERS: usize = 8;
 const STREAM_BURST: usize = 8;
 
 /// `[cluster.replay]`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReplaySettings {
     /// Transitions kept (Table 1: 50000).
@@ -57,6 +57,11 @@ pub struct ReplaySettings {
     pub priority_beta: f64,
     /// ε added to every |δ| so that no transition becomes unreachable.
     pub priority_epsilon: f64,
+    /// Keep the memory in this file: restored on start, written every `snapshot_every_s` and
+    /// at shutdown (atomically). A file that does not load stops the start, untouched.
+    pub snapshot: Option<std::path::PathBuf>,
+    /// Seconds between snapshots while running (0 = only at shutdown).
+    pub snapshot_every_s: f64,
 }
 
 impl Default for ReplaySettings {
@@ -71,7 +76,31 @@ impl Default for ReplaySettings {
             priority_alpha: 0.6,
             priority_beta: 0.4,
             priority_epsilon: 1e-3,
+            snapshot: None,
+            snapshot_every_s: 300.0,
         }
+    }
+}
+
+impl ReplaySettings {
+    /// Checks every key; messages name it.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if self.capacity == 0 || self.max_batch == 0 {
+            return Err("`capacity` and `max_batch` must be ≥ 1".into());
+        }
+        for (key, v, lo, hi) in [
+            ("samples_per_insert", self.samples_per_insert, 0.0, 1e6),
+            ("error_buffer", self.error_buffer, 0.0, f64::MAX),
+            ("priority_alpha", self.priority_alpha, 0.0, 1.0),
+            ("priority_beta", self.priority_beta, 0.0, 1.0),
+            ("priority_epsilon", self.priority_epsilon, 1e-12, 1e6),
+            ("snapshot_every_s", self.snapshot_every_s, 0.0, 1e9),
+        ] {
+            if !(v.is_finite() && v >= lo && v <= hi) {
+                return Err(format!("`{key}` must be in [{lo}, {hi}], got {v}"));
+            }
+        }
+        Ok(())
     }
 }
 
@@ -115,6 +144,8 @@ pub struct Memory {
     ids: Vec<u64>,
     head: usize,
     inserted: u64,
+    /// Transitions accepted before a restore (by the run the snapshot came from).
+    offset: u64,
     sampled: u64,
     rng: ChaCha8Rng,
     /// Prioritized sampling: (|δ| + ε)^α per slot, and the largest |δ| + ε seen, which new
@@ -125,16 +156,18 @@ pub struct Memory {
 
 impl Memory {
     pub fn new(settings: ReplaySettings, seed: u64) -> Self {
+        let reserve = settings.capacity.min(1 << 20);
         Self {
-            settings,
-            items: Vec::with_capacity(settings.capacity.min(1 << 20)),
-            ids: Vec::with_capacity(settings.capacity.min(1 << 20)),
+            items: Vec::with_capacity(reserve),
+            ids: Vec::with_capacity(reserve),
             head: 0,
             inserted: 0,
+            offset: 0,
             sampled: 0,
             rng: ChaCha8Rng::seed_from_u64(seed),
             priorities: settings.prioritized.then(|| SumTree::new(settings.capacity.max(1))),
             max_priority: 1.0,
+            settings,
         }
     }
 
@@ -148,9 +181,9 @@ impl Memory {
         self.items.is_empty()
     }
 
-    /// Transitions accepted so far.
+    /// Transitions accepted so far (including those of the run a snapshot came from).
     pub fn inserted(&self) -> u64 {
-        self.inserted
+        self.offset + self.inserted
     }
 
     /// Stores one transition, overwriting the oldest once full.
@@ -191,7 +224,7 @@ impl Memory {
         let mut reply = SampleReply {
             transitions: Vec::new(),
             policy_versions: Vec::new(),
-            inserted_total: self.inserted,
+            inserted_total: self.offset + self.inserted,
             ids: Vec::new(),
             weights: Vec::new(),
         };
@@ -247,6 +280,76 @@ impl Memory {
     }
 }
 
+/// The first bytes of a snapshot file, and its format version.
+const SNAPSHOT_MAGIC: [u8; 4] = *b"SSRP";
+const SNAPSHOT_FORMAT: u16 = 1;
+
+/// What a snapshot file holds: the stored transitions oldest first, with the counters.
+#[derive(Serialize, Deserialize)]
+struct Snapshot {
+    magic: [u8; 4],
+    format: u16,
+    inserted: u64,
+    sampled: u64,
+    items: Vec<(Transition, u64)>,
+}
+
+impl Memory {
+    /// Writes the memory to `path` atomically (a temporary file renamed over it).
+    pub fn save(&self, path: &std::path::Path) -> Result<()> {
+        let ordered: Vec<(Transition, u64)> = if self.items.len() < self.settings.capacity.max(1) {
+            self.items.clone()
+        } else {
+            self.items[self.head..].iter().chain(&self.items[..self.head]).cloned().collect()
+        };
+        let snapshot = Snapshot {
+            magic: SNAPSHOT_MAGIC,
+            format: SNAPSHOT_FORMAT,
+            inserted: self.offset + self.inserted,
+            sampled: self.sampled,
+            items: ordered,
+        };
+        let bytes = bincode::serde::encode_to_vec(&snapshot, bincode::config::standard())?;
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        }
+        let tmp = path.with_extension("tmp");
+        std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
+        Ok(())
+    }
+
+    /// A memory restored from a snapshot `save` wrote; every transition is checked first.
+    /// Priorities start afresh (every transition at the top priority).
+    pub fn load(settings: ReplaySettings, seed: u64, path: &std::path::Path) -> Result<Self> {
+        let shown = path.display();
+        let bytes = std::fs::read(path).with_context(|| format!("reading the replay snapshot {shown}"))?;
+        let (snapshot, used): (Snapshot, usize) =
+            bincode::serde::decode_from_slice(&bytes, bincode::config::standard().with_limit::<{ 1 << 32 }>())
+                .map_err(|e| anyhow::anyhow!("{shown} is not a replay snapshot: {e}"))?;
+        anyhow::ensure!(snapshot.magic == SNAPSHOT_MAGIC, "{shown} is not a replay snapshot (bad magic)");
+        anyhow::ensure!(
+            snapshot.format == SNAPSHOT_FORMAT,
+            "{shown} is snapshot format {}, this build reads {SNAPSHOT_FORMAT}",
+            snapshot.format
+        );
+        anyhow::ensure!(used == bytes.len(), "{shown} has {} trailing bytes", bytes.len() - used);
+        if let Some(k) = snapshot.items.iter().position(|(t, _)| !plausible(t)) {
+            anyhow::bail!("{shown}: transition {k} has non-finite numbers or too many pedestrians");
+        }
+        anyhow::ensure!(snapshot.inserted >= snapshot.items.len() as u64, "{shown}: counters disagree with the items");
+        let mut memory = Memory::new(settings, seed);
+        let keep = snapshot.items.len().saturating_sub(memory.settings.capacity.max(1));
+        let kept = (snapshot.items.len() - keep) as u64;
+        for (t, v) in snapshot.items.into_iter().skip(keep) {
+            memory.insert(t, v);
+        }
+        // Ids and the limiter restart with the restored items; the global step count goes on.
+        memory.offset = snapshot.inserted - kept;
+        Ok(memory)
+    }
+}
+
 /// What a streaming learner asked for and what it got.
 struct Demand {
     n: u32,
@@ -273,7 +376,17 @@ pub async fn run(
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
     keys::check_name("run", run)?;
-    let memory = Arc::new(Mutex::new(Memory::new(settings, 0x002e_91a7)));
+    const SEED: u64 = 0x002e_91a7;
+    let memory = match &settings.snapshot {
+        Some(path) if path.exists() => {
+            let m = Memory::load(settings.clone(), SEED, path)?;
+            tracing::info!(snapshot = %path.display(), stored = m.len(), "replay restored");
+            metrics.size.set(m.len() as i64);
+            m
+        }
+        _ => Memory::new(settings.clone(), SEED),
+    };
+    let memory = Arc::new(Mutex::new(memory));
     let demands: Arc<Mutex<HashMap<String, Demand>>> = Arc::default();
     // Wakes the serving loop when a stream may have something to send.
     let wake = Arc::new(tokio::sync::Notify::new());
@@ -350,9 +463,14 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
     tracing::info!(run, capacity = settings.capacity, prioritized = settings.prioritized, "replay started");
     let mut buf = Vec::new();
+    let every = (settings.snapshot.is_some() && settings.snapshot_every_s > 0.0)
+        .then(|| std::time::Duration::from_secs_f64(settings.snapshot_every_s));
+    let mut snapshot_tick = tokio::time::interval(every.unwrap_or(std::time::Duration::from_secs(3600)));
+    snapshot_tick.tick().await;
     loop {
         tokio::select! {
             _ = shutdown.wait() => break,
+            _ = snapshot_tick.tick(), if every.is_some() => save_snapshot(&settings, &memory).await,
             _ = wake.notified() => {
                 if serve_streams(run, &session, &memory, &demands, &metrics, &mut buf).await {
                     // More is owed and may be allowed: come back after the queries had a turn.
@@ -381,7 +499,25 @@ pub async fn run(
             }
         }
     }
+    save_snapshot(&settings, &memory).await;
     Ok(())
+}
+
+/// Writes the snapshot, if one is configured, off the async threads; a failure is logged (the
+/// memory stays served) and the previous snapshot stays intact.
+async fn save_snapshot(settings: &ReplaySettings, memory: &Arc<Mutex<Memory>>) {
+    let Some(path) = settings.snapshot.clone() else { return };
+    let memory = memory.clone();
+    let saved = tokio::task::spawn_blocking(move || {
+        let m = memory.lock().map_err(|_| anyhow::anyhow!("poisoned memory lock"))?;
+        m.save(&path).map(|()| (path, m.len()))
+    })
+    .await;
+    match saved {
+        Ok(Ok((path, n))) => tracing::info!(snapshot = %path.display(), stored = n, "replay snapshot written"),
+        Ok(Err(e)) => tracing::warn!(error = %e, "could not write the replay snapshot"),
+        Err(_) => tracing::warn!("writing the replay snapshot failed unexpectedly"),
+    }
 }
 
 /// Sends each streaming learner what it is owed, up to [`STREAM_BURST`] batches in all; true
@@ -506,6 +642,35 @@ mod tests {
         let r = m.sample(4);
         assert_eq!(r.transitions.len(), 4);
         assert!(r.ids.is_empty() && r.weights.is_empty());
+    }
+
+    #[test]
+    fn snapshots_restore_the_newest_transitions_and_bad_files_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("replay.snapshot");
+        let settings = ReplaySettings { capacity: 4, min_size: 1, ..ReplaySettings::default() };
+        let mut m = Memory::new(settings.clone(), 1);
+        for k in 0..6 {
+            m.insert(t(k as f32), k);
+        }
+        m.save(&path).unwrap();
+        let back = Memory::load(settings.clone(), 1, &path).unwrap();
+        assert_eq!(back.len(), 4);
+        assert_eq!(back.inserted(), 6, "the global step count goes on");
+        let rewards: Vec<f32> = back.items.iter().map(|(t, _)| t.reward).collect();
+        assert_eq!(rewards, vec![2.0, 3.0, 4.0, 5.0], "oldest first, the newest kept");
+        // A smaller memory keeps the newest.
+        let small = Memory::load(ReplaySettings { capacity: 2, ..settings.clone() }, 1, &path).unwrap();
+        assert_eq!(small.items.iter().map(|(t, _)| t.reward).collect::<Vec<_>>(), vec![4.0, 5.0]);
+        assert_eq!(small.inserted(), 6);
+        // Garbage, a truncated file and a foreign file are refused with the file named; the file stays.
+        let original = std::fs::read(&path).unwrap();
+        for bad in [b"not a snapshot".to_vec(), original[..original.len() / 2].to_vec()] {
+            std::fs::write(&path, &bad).unwrap();
+            let e = Memory::load(settings.clone(), 1, &path).err().unwrap().to_string();
+            assert!(e.contains("replay.snapshot"), "{e}");
+            assert_eq!(std::fs::read(&path).unwrap(), bad, "a bad snapshot is left as it was");
+        }
     }
 
     #[test]
