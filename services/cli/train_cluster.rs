@@ -43,6 +43,26 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
         .context("the in-process router listens nowhere")?;
     let peer = ZenohArgs { connect: vec![endpoint.clone()], no_multicast_scouting: true, ..ZenohArgs::default() };
     tracing::info!(%endpoint, workers, "in-process cluster");
+    // The orchestrator: episode summaries drive the progress bar, the log and the stop. It
+    // subscribes before any worker starts, so that no early episode goes uncounted.
+    let progress = Arc::new(Mutex::new(Progress { window: EpisodeWindow::new(100), episodes: 0, env_steps: 0 }));
+    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<()>();
+    let sink = progress.clone();
+    let watcher = socialstar_runtime::open_session(&peer).await?;
+    let _episodes = watcher
+        .declare_subscriber(keys::episodes_all(RUN))
+        .callback(move |sample| {
+            if let Ok(s) = proto::decode::<EpisodeSummary>(&sample.payload().to_bytes()) {
+                if let Ok(mut p) = sink.lock() {
+                    p.window.push(s.outcome, s.discounted_return);
+                    p.episodes += 1;
+                    p.env_steps += s.steps as u64;
+                }
+                let _ = tx.send(());
+            }
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("subscribing to episodes: {e}"))?;
     let checkpoint_dir = out.join("checkpoints");
     let mut tasks = tokio::task::JoinSet::new();
 
@@ -102,25 +122,6 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
         shutdown.clone(),
     ));
 
-    // The orchestrator: episode summaries drive the progress bar, the log and the stop.
-    let progress = Arc::new(Mutex::new(Progress { window: EpisodeWindow::new(100), episodes: 0, env_steps: 0 }));
-    let (tx, mut rx) = tokio::sync::mpsc::unbounded_channel::<()>();
-    let sink = progress.clone();
-    let watcher = socialstar_runtime::open_session(&peer).await?;
-    let _episodes = watcher
-        .declare_subscriber(keys::episodes_all(RUN))
-        .callback(move |sample| {
-            if let Ok(s) = proto::decode::<EpisodeSummary>(&sample.payload().to_bytes()) {
-                if let Ok(mut p) = sink.lock() {
-                    p.window.push(s.outcome, s.discounted_return);
-                    p.episodes += 1;
-                    p.env_steps += s.steps as u64;
-                }
-                let _ = tx.send(());
-            }
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("subscribing to episodes: {e}"))?;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let log_path = out.join("train_log.csv");
     let mut log = csv::Writer::from_path(&log_path).with_context(|| format!("cannot write {}", log_path.display()))?;
