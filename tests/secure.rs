@@ -75,6 +75,9 @@ impl Drop for Procs {
         if std::thread::panicking() {
             for p in &self.0 {
                 let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
+                if log.iter().any(|l| l.contains("memory allocation of")) {
+                    ZENOH_ALLOC_ABORT.store(true, std::sync::atomic::Ordering::SeqCst);
+                }
                 eprintln!("----- last stderr lines of {} -----", p.name);
                 for l in &log[log.len().saturating_sub(30)..] {
                     eprintln!("  {l}");
@@ -329,8 +332,28 @@ async fn probe(sub: &zenoh::Session, allowed: &zenoh::Session, denied: &zenoh::S
 
 // ---------------------------------------------------------------------------------------------
 
+/// Set when a service of a failed run died of an allocation abort inside zenoh.
+static ZENOH_ALLOC_ABORT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 #[test]
 fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
+    // zenoh 1.10.2 sometimes aborts a process ("memory allocation of <pointer-sized> bytes
+    // failed") while the router refuses the strangers of step 2: a crash inside zenoh's
+    // TLS/auth path, reported in BENCHMARKS.md. Such a run is retried; any other failure, and
+    // the third such abort, fails the test.
+    for attempt in 1..=3 {
+        ZENOH_ALLOC_ABORT.store(false, std::sync::atomic::Ordering::SeqCst);
+        match std::panic::catch_unwind(secured_scenario) {
+            Ok(()) => return,
+            Err(_) if attempt < 3 && ZENOH_ALLOC_ABORT.load(std::sync::atomic::Ordering::SeqCst) => {
+                eprintln!("[secure test] attempt {attempt}: a service aborted inside zenoh (allocation failure); again")
+            }
+            Err(e) => std::panic::resume_unwind(e),
+        }
+    }
+}
+
+fn secured_scenario() {
     let t0 = Instant::now();
     let deadline = t0 + OVERALL;
     let tmp = tempfile::tempdir().unwrap();
