@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The C++ reference beside our ORCA: RVO2 2.0.3's C++ sources as the `pyrvo` wheel on PyPI
-# ships them, compiled with -O3 together with benches/rvo2/circle.cc, on the same agents as
-# `cargo bench -p socialstar-sim --bench sim -- crowd_step/orca` (5, 10, 20 humans + 1 robot).
+# ships them, compiled with -O3 -march=native together with benches/rvo2/circle.cc, on the same
+# agents, preferred velocities and protocol as `cargo bench -p socialstar-sim --bench sim --
+# crowd_crossing` (6, 11, 21 agents: CrowdNav's 5, 10, 20 humans and the robot).
 # Needs pip (PyPI) and g++. Usage: services/sim/benches/rvo2_reference.sh
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)

@@ -2,13 +2,17 @@
 //! Run with `cargo bench -p socialstar-sim --bench sim`; figures go to BENCHMARKS.md.
 
 use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
-use socialstar_sim::crowd::Agent;
+use socialstar_sim::crowd::orca::{OrcaParams, OrcaReplan};
+use socialstar_sim::crowd::sfm::SfmParams;
+use socialstar_sim::crowd::{Agent, Behavior, Crowd, CrowdModelKind, Human};
 use socialstar_sim::env::{Env, EnvConfig};
 use socialstar_sim::grid::{astar, DistanceField, OccupancyGrid};
+use socialstar_sim::obstacles::ObstacleSet;
 use socialstar_sim::policy::{AStarFollow, Policy};
 use socialstar_sim::scenario::{Scenario, ScenarioLimits};
 use socialstar_sim::Vec2;
 use std::hint::black_box;
+use std::time::{Duration, Instant};
 
 /// A circle-crossing scenario with `count` pedestrians of `model`, optionally with paper_s4's
 /// wall. The robot drives along the bottom, out of the crowd's way, so no episode ends early:
@@ -29,7 +33,11 @@ fn scenario(model: &str, count: usize, wall: bool) -> Scenario {
 
 /// An environment 2 s into an episode, when the crowd is converging on the centre.
 fn warmed_env(model: &str, count: usize, wall: bool) -> Env {
-    let mut env = Env::new(scenario(model, count, wall), EnvConfig::default()).expect("env");
+    warmed_env_with(model, count, wall, EnvConfig::default())
+}
+
+fn warmed_env_with(model: &str, count: usize, wall: bool, cfg: EnvConfig) -> Env {
+    let mut env = Env::new(scenario(model, count, wall), cfg).expect("env");
     env.reset(1).expect("reset");
     let mut policy = AStarFollow;
     for _ in 0..8 {
@@ -63,12 +71,19 @@ fn crowd_step(c: &mut Criterion) {
         ("orca", 5, false),
         ("orca", 10, false),
         ("orca", 20, false),
+        ("orca_every_step", 5, false),
+        ("orca_every_step", 10, false),
+        ("orca_every_step", 20, false),
         ("sfm", 7, true),
         ("sfm", 7, false),
         ("sfm", 20, false),
     ];
     for (model, count, wall) in cases {
-        let env = warmed_env(model, count, wall);
+        let mut cfg = EnvConfig::default();
+        if model == "orca_every_step" {
+            cfg.orca.replan = OrcaReplan::EveryStep;
+        }
+        let env = warmed_env_with(if model == "sfm" { "sfm" } else { "orca" }, count, wall, cfg);
         let crowd = env.crowd().clone();
         let obstacles = env.world().obstacles.clone();
         let r = env.robot();
@@ -77,6 +92,56 @@ fn crowd_step(c: &mut Criterion) {
         group.bench_function(BenchmarkId::from_parameter(id), |b| {
             b.iter_batched_ref(|| crowd.clone(), |cr| cr.step(0.25, &robot, &obstacles), BatchSize::SmallInput)
         });
+    }
+    group.finish();
+}
+
+/// RVO2's own benchmark protocol (benches/rvo2/circle.cc, timed by rvo2_reference.sh): `n`
+/// agents on a circle of 4 m (angle i·2π/n + 0.01 i) walking to the antipodes from rest, 40
+/// decisions of 0.25 s. All `n` are pedestrians here (RVO2's n includes the robot as an agent).
+fn rvo2_crossing(n: usize, replan: OrcaReplan) -> Crowd {
+    let humans = (0..n)
+        .map(|i| {
+            let th = i as f64 * std::f64::consts::TAU / n as f64 + 0.01 * i as f64;
+            let p = Vec2::new(4.0 * th.cos(), 4.0 * th.sin());
+            Human {
+                agent: Agent { pos: p, vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 },
+                behavior: Behavior::Goal,
+                route: vec![-p],
+                next: 0,
+                group: None,
+            }
+        })
+        .collect();
+    let params = OrcaParams { replan, ..OrcaParams::default() };
+    Crowd::new(humans, CrowdModelKind::Orca, SfmParams::default(), params, &ObstacleSet::default(), false)
+}
+
+/// The mean time of one decision step over RVO2's 40-step crossing (the figure `circle.cc`
+/// reports for `doStep`).
+fn crowd_crossing(c: &mut Criterion) {
+    let mut group = c.benchmark_group("crowd_crossing");
+    let robot = Agent { pos: Vec2::new(100.0, 100.0), vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 };
+    let obstacles = ObstacleSet::default();
+    for (name, replan) in [("orca", OrcaReplan::WhenInfeasible), ("orca_every_step", OrcaReplan::EveryStep)] {
+        for n in [6, 11, 21] {
+            let start = rvo2_crossing(n, replan);
+            group.bench_function(BenchmarkId::new(name, n), |b| {
+                b.iter_custom(|episodes| {
+                    let mut total = Duration::ZERO;
+                    for _ in 0..episodes {
+                        let mut crowd = start.clone();
+                        let t = Instant::now();
+                        for _ in 0..40 {
+                            crowd.step(0.25, &robot, &obstacles);
+                        }
+                        total += t.elapsed();
+                        black_box(&crowd);
+                    }
+                    total / 40
+                })
+            });
+        }
     }
     group.finish();
 }
@@ -114,5 +179,5 @@ fn planning(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, env_step, crowd_step, planning);
+criterion_group!(benches, env_step, crowd_step, crowd_crossing, planning);
 criterion_main!(benches);

@@ -1,18 +1,23 @@
 //! The pedestrians: their routes and behaviours, and the two crowd models that move them
 //! (the Social Force Model and ORCA). The robot is invisible to them unless the scenario says not.
 //!
-//! A decision step is split into sub-steps of at most [`MAX_SUBSTEP`] seconds; the positions at
-//! every sub-step boundary are kept so the environment can test collisions exactly over the step.
+//! The social force integrates a decision step in sub-steps of at most [`MAX_SUBSTEP`] seconds
+//! (an ODE, stable only at short steps). ORCA plans velocities that are held for a whole step, as
+//! RVO2 does, and splits the step into such sub-steps only when its plan cannot guarantee the
+//! step collision-free (see [`orca::OrcaReplan`]). Either way every agent moves in a straight
+//! line within each sub-step, and the positions at every sub-step boundary are kept, so the
+//! environment can test collisions exactly over the step.
 
 pub mod orca;
 pub mod sfm;
 
 use crate::geometry::Vec2;
 use crate::obstacles::ObstacleSet;
+use orca::OrcaReplan;
 use serde::{Deserialize, Serialize};
 
-/// Longest integration sub-step of a crowd model (s). ORCA replans at every sub-step too: at
-/// CrowdNav's 0.25 s a dense crowd of 20 overlaps by up to 8 cm (as RVO2 itself does).
+/// Longest integration sub-step of a crowd model (s): always for the social force, and for ORCA
+/// when it replans within a step.
 pub const MAX_SUBSTEP: f64 = 0.05;
 
 /// A disc agent as the crowd models see it.
@@ -167,38 +172,195 @@ impl Crowd {
     /// the scenario made the robot visible.
     pub fn step(&mut self, dt: f64, robot: &Agent, obstacles: &ObstacleSet) {
         let n = self.humans.len();
-        // Both models run sub-steps of at most MAX_SUBSTEP: the social force is an ODE, and
-        // ORCA keeps dense crowds apart only when it replans often enough.
-        let substeps = (dt / MAX_SUBSTEP - 1e-9).ceil().max(1.0) as usize;
-        let h = dt / substeps as f64;
-        self.substeps = substeps;
+        let max_substeps = (dt / MAX_SUBSTEP - 1e-9).ceil().max(1.0) as usize;
         self.trace.clear();
         self.trace.extend(self.humans.iter().map(|p| p.agent.pos));
         let robot_slice: &[Agent] = if self.robot_visible { std::slice::from_ref(robot) } else { &[] };
-        for _ in 0..substeps {
-            self.agents.clear();
-            self.preferred.clear();
-            self.groups.clear();
-            for human in &mut self.humans {
-                let v = human.preferred_velocity();
-                self.preferred.push(v);
-                self.agents.push(human.agent);
-                self.groups.push(human.group);
-            }
-            match &mut self.model {
-                Model::Sfm(m) => m.step(&mut self.agents, &self.preferred, &self.groups, robot_slice, obstacles, h),
-                Model::Orca(m) => m.step(&mut self.agents, &self.preferred, robot_slice, h),
-            }
-            for (human, agent) in self.humans.iter_mut().zip(&self.agents) {
-                if human.behavior == Behavior::Static {
-                    human.agent.vel = Vec2::zeros();
-                } else {
-                    human.agent.pos = agent.pos;
-                    human.agent.vel = agent.vel;
+        let Self { humans, model, agents, preferred, groups, trace, .. } = self;
+        Self::gather(humans, agents, preferred, groups);
+        let substeps = match model {
+            Model::Sfm(m) => {
+                let h = dt / max_substeps as f64;
+                for k in 0..max_substeps {
+                    if k > 0 {
+                        Self::gather(humans, agents, preferred, groups);
+                    }
+                    m.step(agents, preferred, groups, robot_slice, obstacles, h);
+                    Self::scatter(humans, agents, trace);
                 }
+                max_substeps
             }
-            self.trace.extend(self.humans.iter().map(|p| p.agent.pos));
-        }
+            Model::Orca(m) => {
+                // The plan for the whole step decides how the step is taken.
+                let (substeps, mut planned) = match m.params().replan {
+                    OrcaReplan::EveryStep => (1, false),
+                    OrcaReplan::EverySubstep => (max_substeps, false),
+                    OrcaReplan::WhenInfeasible => {
+                        let info = m.plan(agents, preferred, robot_slice, dt);
+                        // Without overlaps the plan does not depend on the step length, so it
+                        // also serves as the first sub-step's.
+                        if info.infeasible {
+                            (max_substeps, !info.uses_dt)
+                        } else {
+                            (1, true)
+                        }
+                    }
+                };
+                let h = dt / substeps as f64;
+                for k in 0..substeps {
+                    if k > 0 {
+                        Self::gather(humans, agents, preferred, groups);
+                    }
+                    if !std::mem::take(&mut planned) {
+                        m.plan(agents, preferred, robot_slice, h);
+                    }
+                    m.apply(agents, h);
+                    Self::scatter(humans, agents, trace);
+                }
+                substeps
+            }
+        };
+        self.substeps = substeps;
         debug_assert_eq!(self.trace.len(), (substeps + 1) * n);
+    }
+
+    /// The models' view of the pedestrians at the start of a sub-step: their discs, preferred
+    /// velocities (advancing waypoints that have been reached) and groups.
+    fn gather(humans: &mut [Human], agents: &mut Vec<Agent>, preferred: &mut Vec<Vec2>, groups: &mut Vec<Option<u32>>) {
+        agents.clear();
+        preferred.clear();
+        groups.clear();
+        for human in humans {
+            preferred.push(human.preferred_velocity());
+            agents.push(human.agent);
+            groups.push(human.group);
+        }
+    }
+
+    /// Takes the moved discs back (static pedestrians stay put) and records the positions.
+    fn scatter(humans: &mut [Human], agents: &[Agent], trace: &mut Vec<Vec2>) {
+        for (human, agent) in humans.iter_mut().zip(agents) {
+            if human.behavior == Behavior::Static {
+                human.agent.vel = Vec2::zeros();
+            } else {
+                human.agent.pos = agent.pos;
+                human.agent.vel = agent.vel;
+            }
+        }
+        trace.extend(humans.iter().map(|p| p.agent.pos));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::orca::{Orca, OrcaParams, OrcaReplan};
+    use super::sfm::SfmParams;
+    use super::*;
+
+    const DT: f64 = 0.25;
+
+    /// `n` pedestrians on a circle of `radius` walking to the antipodes.
+    fn circle(n: usize, radius: f64) -> Vec<Human> {
+        (0..n)
+            .map(|i| {
+                let th = std::f64::consts::TAU * i as f64 / n as f64 + 0.01 * i as f64;
+                let p = Vec2::new(th.cos(), th.sin()) * radius;
+                Human {
+                    agent: Agent { pos: p, vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 },
+                    behavior: Behavior::Goal,
+                    route: vec![-p],
+                    next: 0,
+                    group: None,
+                }
+            })
+            .collect()
+    }
+
+    fn orca_crowd(humans: Vec<Human>, replan: OrcaReplan) -> Crowd {
+        let params = OrcaParams { replan, ..OrcaParams::default() };
+        Crowd::new(humans, CrowdModelKind::Orca, SfmParams::default(), params, &ObstacleSet::default(), false)
+    }
+
+    fn robot() -> Agent {
+        Agent { pos: Vec2::new(50.0, 50.0), vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 }
+    }
+
+    fn positions(c: &Crowd) -> Vec<Vec2> {
+        c.humans().iter().map(|h| h.agent.pos).collect()
+    }
+
+    /// A whole step of `Orca::step` at `dt` on the crowd's own discs and preferred velocities:
+    /// RVO2's `doStep` with its time step at Δt.
+    fn one_rvo2_step(humans: &[Human], dt: f64) -> Vec<Vec2> {
+        let mut humans = humans.to_vec();
+        let preferred: Vec<Vec2> = humans.iter_mut().map(Human::preferred_velocity).collect();
+        let mut agents: Vec<Agent> = humans.iter().map(|h| h.agent).collect();
+        Orca::new(OrcaParams::default(), &ObstacleSet::default()).step(&mut agents, &preferred, &[], dt);
+        agents.iter().map(|a| a.pos).collect()
+    }
+
+    #[test]
+    fn a_feasible_orca_step_is_one_rvo2_step_with_a_linear_trace() {
+        // Five people far apart on a circle of 4 m: every program is feasible from the start.
+        let mut crowd = orca_crowd(circle(5, 4.0), OrcaReplan::WhenInfeasible);
+        for _ in 0..4 {
+            let expected = one_rvo2_step(crowd.humans(), DT);
+            let start = positions(&crowd);
+            crowd.step(DT, &robot(), &ObstacleSet::default());
+            assert_eq!(crowd.substeps(), 1);
+            assert_eq!(positions(&crowd), expected);
+            // The trace is the step's two ends: the motion within it is a straight line.
+            assert_eq!(crowd.trace_row(0), &start[..]);
+            assert_eq!(crowd.trace_row(1), &expected[..]);
+        }
+    }
+
+    #[test]
+    fn an_infeasible_orca_step_is_taken_in_sub_steps_as_every_substep_takes_it() {
+        // Twenty people on a circle of 1.2 m are nearly in contact: someone's program is
+        // infeasible, so ORCA's guarantee does not hold for the step.
+        let humans = circle(20, 1.2);
+        let mut adaptive = orca_crowd(humans.clone(), OrcaReplan::WhenInfeasible);
+        let mut fine = orca_crowd(humans, OrcaReplan::EverySubstep);
+        adaptive.step(DT, &robot(), &ObstacleSet::default());
+        fine.step(DT, &robot(), &ObstacleSet::default());
+        assert_eq!(adaptive.substeps(), 5);
+        assert_eq!(fine.substeps(), 5);
+        assert_eq!(positions(&adaptive), positions(&fine));
+        for k in 0..=5 {
+            assert_eq!(adaptive.trace_row(k), fine.trace_row(k), "row {k}");
+        }
+    }
+
+    #[test]
+    fn replan_modes_take_the_documented_number_of_sub_steps() {
+        let mut every_step = orca_crowd(circle(20, 1.2), OrcaReplan::EveryStep);
+        let expected = one_rvo2_step(every_step.humans(), DT);
+        every_step.step(DT, &robot(), &ObstacleSet::default());
+        assert_eq!(every_step.substeps(), 1);
+        assert_eq!(positions(&every_step), expected);
+        let mut every_substep = orca_crowd(circle(5, 4.0), OrcaReplan::EverySubstep);
+        every_substep.step(DT, &robot(), &ObstacleSet::default());
+        assert_eq!(every_substep.substeps(), 5);
+        // The social force always integrates in sub-steps.
+        let mut sfm = Crowd::new(
+            circle(5, 4.0),
+            CrowdModelKind::Sfm,
+            SfmParams::default(),
+            OrcaParams::default(),
+            &ObstacleSet::default(),
+            false,
+        );
+        sfm.step(DT, &robot(), &ObstacleSet::default());
+        assert_eq!(sfm.substeps(), 5);
+    }
+
+    #[test]
+    fn replan_is_read_from_config_with_a_default() {
+        let p: OrcaParams = toml::from_str("replan = \"every_substep\"").unwrap();
+        assert_eq!(p.replan, OrcaReplan::EverySubstep);
+        let p: OrcaParams = toml::from_str("time_horizon = 4.0").unwrap();
+        assert_eq!(p.replan, OrcaReplan::WhenInfeasible);
+        assert!(toml::from_str::<OrcaParams>("replan = \"sometimes\"").is_err());
     }
 }

@@ -17,8 +17,10 @@
 //! Default parameters are CrowdNav's ORCA policy (`neighbor_dist` 10 m, `max_neighbors` 10,
 //! `time_horizon` 5 s, `time_horizon_obst` 5 s); CrowdNav builds its RVO2 simulator with a time
 //! step of 0.25 s and agents of radius 0.3 m and preferred speed 1 m/s, which is what the tests
-//! use. Others that are avoided but do not move here (the robot) are still treated as RVO2
-//! treats every neighbour, i.e. as if they took their half of the avoidance.
+//! use. The crowd plans once per decision step, as RVO2's `doStep`, except where ORCA's
+//! guarantee fails (see [`OrcaReplan`]). Others that are avoided but do not move here (the
+//! robot) are still treated as RVO2 treats every neighbour, i.e. as if they took their half of
+//! the avoidance.
 
 use crate::crowd::Agent;
 use crate::geometry::{cross, Vec2};
@@ -43,12 +45,57 @@ pub struct OrcaParams {
     /// Added to every agent's radius when planning (m): CrowdNav builds its RVO2 agents with
     /// `radius + 0.01 + safety_space` (safety_space 0), which keeps dense crowds from touching.
     pub radius_margin: f64,
+    /// How often the crowd replans within a decision step. Default `when_infeasible`.
+    pub replan: OrcaReplan,
 }
 
 impl Default for OrcaParams {
     fn default() -> Self {
-        Self { neighbor_dist: 10.0, max_neighbors: 10, time_horizon: 5.0, time_horizon_obst: 5.0, radius_margin: 0.01 }
+        Self {
+            neighbor_dist: 10.0,
+            max_neighbors: 10,
+            time_horizon: 5.0,
+            time_horizon_obst: 5.0,
+            radius_margin: 0.01,
+            replan: OrcaReplan::default(),
+        }
     }
+}
+
+/// How often an ORCA crowd replans within one decision step Δt.
+///
+/// RVO2 and CrowdNav plan once per step: every agent holds its velocity for Δt, and when every
+/// agent's half-planes admit a velocity, ORCA guarantees no two reciprocating agents collide for
+/// `time_horizon` (5 s) ≥ Δt — so the step is collision-free, and replanning inside it adds
+/// nothing the model promises. When some agent's 2-D program is infeasible (a dense crowd), its
+/// 3-D fallback trades overlap for progress and the guarantee is void: in the circle crossing of
+/// 20 a single 0.25 s plan lets discs sink up to 8–10 cm into each other, in RVO2's C++ exactly as
+/// here (checked on the same starts, seeds 0–19), while replanning every 0.05 s keeps them apart.
+/// (The guarantee covers agents that all run ORCA: a visible robot and standing pedestrians do
+/// not take their half, here as in RVO2, whatever the replanning.)
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OrcaReplan {
+    /// One plan for the whole step, exactly RVO2's `doStep` at Δt, unless some agent's program
+    /// is infeasible at the start of the step: then the step is taken in sub-steps of at most
+    /// [`MAX_SUBSTEP`](crate::crowd::MAX_SUBSTEP), replanning at each.
+    #[default]
+    WhenInfeasible,
+    /// Always one plan per step (RVO2 / CrowdNav exactly; dense crowds overlap).
+    EveryStep,
+    /// A plan every sub-step of at most [`MAX_SUBSTEP`](crate::crowd::MAX_SUBSTEP), feasible or
+    /// not (five per 0.25 s step).
+    EverySubstep,
+}
+
+/// What one planning pass over the crowd found.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct PlanInfo {
+    /// Some agent's 2-D linear program was infeasible (its velocity came from the 3-D fallback).
+    pub infeasible: bool,
+    /// Some agent already overlapped a neighbour, so its plan depends on the step length (the
+    /// overlap is resolved within one step); otherwise the plan is the same for any step.
+    pub uses_dt: bool,
 }
 
 /// A directed line; the permitted half-plane is on its left.
@@ -90,6 +137,8 @@ pub struct Orca {
     agent_nb: Vec<(f64, usize)>,
     obst_nb: Vec<(f64, usize)>,
     new_vel: Vec<Vec2>,
+    /// What the last [`Orca::plan`] found.
+    info: PlanInfo,
 }
 
 /// Positive when `c` is left of the line through `a` and `b` (RVO2's `leftOf`).
@@ -186,6 +235,7 @@ impl Orca {
             agent_nb: Vec::with_capacity(k),
             obst_nb: Vec::with_capacity(16),
             new_vel: Vec::new(),
+            info: PlanInfo::default(),
         }
     }
 
@@ -200,20 +250,31 @@ impl Orca {
     /// start of the step before any is applied, as RVO2's `doStep`. A missing preferred velocity
     /// counts as zero.
     pub fn step(&mut self, agents: &mut [Agent], preferred: &[Vec2], others: &[Agent], dt: f64) {
+        self.plan(agents, preferred, others, dt);
+        self.apply(agents, dt);
+    }
+
+    /// The planning half of [`Orca::step`]: a new velocity for every agent, kept until
+    /// [`Orca::apply`].
+    pub fn plan(&mut self, agents: &[Agent], preferred: &[Vec2], others: &[Agent], dt: f64) -> PlanInfo {
         let mut new_vel = std::mem::take(&mut self.new_vel);
         new_vel.clear();
-        {
-            let agents: &[Agent] = agents;
-            for (i, me) in agents.iter().enumerate() {
-                let pref = preferred.get(i).copied().unwrap_or_else(Vec2::zeros);
-                new_vel.push(self.plan(me, pref, agents, Some(i), others, dt));
-            }
+        self.info = PlanInfo::default();
+        for (i, me) in agents.iter().enumerate() {
+            let pref = preferred.get(i).copied().unwrap_or_else(Vec2::zeros);
+            new_vel.push(self.plan_one(me, pref, agents, Some(i), others, dt));
         }
-        for (a, v) in agents.iter_mut().zip(&new_vel) {
+        self.new_vel = new_vel;
+        self.info
+    }
+
+    /// The moving half of [`Orca::step`]: the velocities of the last [`Orca::plan`] (of these
+    /// agents), held for `dt`: `vel = new_vel`, `pos += new_vel * dt`.
+    pub fn apply(&self, agents: &mut [Agent], dt: f64) {
+        for (a, v) in agents.iter_mut().zip(&self.new_vel) {
             a.vel = *v;
             a.pos += *v * dt;
         }
-        self.new_vel = new_vel;
     }
 
     /// The ORCA velocity of `me` among `neighbours` and the obstacles, with max speed
@@ -221,12 +282,20 @@ impl Orca {
     /// skipped, so `me` may be passed inside `neighbours`.
     pub fn velocity(&mut self, me: &Agent, preferred: Vec2, neighbours: &[Agent], dt: f64) -> Vec2 {
         let skip = neighbours.iter().position(|n| std::ptr::eq(n, me) || n == me);
-        self.plan(me, preferred, neighbours, skip, &[], dt)
+        self.plan_one(me, preferred, neighbours, skip, &[], dt)
     }
 
     /// RVO2's `computeNeighbors` + `computeNewVelocity` for one agent. Neighbours are `a` then
     /// `b`, with `a[skip]` left out.
-    fn plan(&mut self, me: &Agent, preferred: Vec2, a: &[Agent], skip: Option<usize>, b: &[Agent], dt: f64) -> Vec2 {
+    fn plan_one(
+        &mut self,
+        me: &Agent,
+        preferred: Vec2,
+        a: &[Agent],
+        skip: Option<usize>,
+        b: &[Agent],
+        dt: f64,
+    ) -> Vec2 {
         let max_speed = if me.v_pref.is_finite() && me.v_pref > 0.0 { me.v_pref } else { 0.0 };
         if max_speed == 0.0 {
             return Vec2::zeros();
@@ -260,22 +329,37 @@ impl Orca {
             }
         }
 
-        // The `max_neighbors` nearest agents within `neighbor_dist`, nearest first.
+        // The `max_neighbors` nearest agents within `neighbor_dist`, nearest first (RVO2's
+        // insertion; once the list is full only agents nearer than its farthest one enter).
         self.agent_nb.clear();
-        if p.max_neighbors > 0 {
+        let cap = p.max_neighbors;
+        if cap > 0 {
+            let nb = &mut self.agent_nb;
             let mut range_sq = p.neighbor_dist * p.neighbor_dist;
-            for (j, other) in a.iter().chain(b).enumerate() {
-                if skip == Some(j) {
-                    continue;
-                }
-                let d = (other.pos - pos).norm_squared();
+            let mut insert = |d: f64, j: usize| {
+                // Also false for NaN.
                 if d < range_sq {
-                    insert_sorted(&mut self.agent_nb, (d, j), p.max_neighbors);
-                    // Once full, only agents nearer than the farthest kept one can enter.
-                    if self.agent_nb.len() == p.max_neighbors {
-                        range_sq = self.agent_nb[p.max_neighbors - 1].0;
+                    if nb.len() < cap {
+                        nb.push((d, j));
+                    }
+                    let mut i = nb.len() - 1;
+                    while i > 0 && d < nb[i - 1].0 {
+                        nb[i] = nb[i - 1];
+                        i -= 1;
+                    }
+                    nb[i] = (d, j);
+                    if nb.len() == cap {
+                        range_sq = nb[cap - 1].0;
                     }
                 }
+            };
+            for (j, other) in a.iter().enumerate() {
+                if skip != Some(j) {
+                    insert((other.pos - pos).norm_squared(), j);
+                }
+            }
+            for (j, other) in b.iter().enumerate() {
+                insert((other.pos - pos).norm_squared(), a.len() + j);
             }
         }
 
@@ -312,6 +396,7 @@ impl Orca {
                 }
             } else {
                 // Already overlapping: resolve it within one time step.
+                self.info.uses_dt = true;
                 let w = rel_vel - rel_pos * inv_dt;
                 let w_len = w.norm();
                 let unit_w = w / w_len;
@@ -324,6 +409,7 @@ impl Orca {
         let mut result = Vec2::zeros();
         let fail = lp2(&self.lines, max_speed, preferred, false, &mut result);
         if fail < self.lines.len() {
+            self.info.infeasible = true;
             lp3(&self.lines, num_obst_lines, fail, max_speed, &mut result, &mut self.proj_lines);
         }
         if !(result.x.is_finite() && result.y.is_finite()) {

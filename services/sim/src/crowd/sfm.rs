@@ -525,8 +525,7 @@ impl SocialForce {
         }
         let k = &self.consts.1;
         let n = agents.len();
-        let len = n.div_ceil(lanes::PAD) * lanes::PAD;
-        self.agent_lanes.resize(len);
+        self.agent_lanes.resize(n);
         // Structure of arrays, and the goal term.
         {
             let lanes::AgentLanes { px, py, vx, vy, r, vmax, fx, fy, .. } = &mut *self.agent_lanes;
@@ -599,15 +598,13 @@ impl SocialForce {
     /// `n` agent lanes into `self.pair_lanes.fx`, `fy`, by the lane kernel.
     fn pair_forces(&mut self, n: usize) {
         let k = &self.consts.1;
-        let count = n * n.saturating_sub(1) / 2;
-        let len = count.div_ceil(lanes::PAD) * lanes::PAD;
         let l = &mut self.pair_lanes;
         let a = &self.agent_lanes;
-        l.resize(len);
+        l.resize(n);
         if lanes::pairs(self.isa, k, a, l, n) > 0 {
             // Coincident agents: the scalar reference picks a direction from the velocities.
-            for p in 0..count {
-                let f = lanes::pair_scalar(k, l.rx[p], l.ry[p], l.dvx[p], l.dvy[p], l.rsum[p]);
+            for p in 0..l.count() {
+                let f = lanes::pair_scalar(k, a, l.i[p] as usize, l.j[p] as usize);
                 (l.fx[p], l.fy[p]) = (f.x, f.y);
             }
         }
@@ -897,7 +894,7 @@ mod tests {
     /// Puts `agents` into the model's agent lanes, as `step` does.
     fn load_lanes(m: &mut SocialForce, agents: &[Agent]) {
         let l = &mut m.agent_lanes;
-        l.resize(agents.len().div_ceil(lanes::PAD) * lanes::PAD);
+        l.resize(agents.len());
         for (i, a) in agents.iter().enumerate() {
             (l.px[i], l.py[i], l.vx[i], l.vy[i], l.r[i]) = (a.pos.x, a.pos.y, a.vel.x, a.vel.y, radius(a));
         }

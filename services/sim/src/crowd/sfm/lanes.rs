@@ -64,33 +64,49 @@ impl Isa {
 /// Inputs (`rx` … `rsum`) and outputs (`fx`, `fy`) of the pair kernel, one lane per pair.
 #[derive(Debug, Clone, Default)]
 pub(super) struct PairLanes {
-    /// `p_j − p_i`.
-    pub rx: Vec<f64>,
-    pub ry: Vec<f64>,
-    /// `v_i − v_j`.
-    pub dvx: Vec<f64>,
-    pub dvy: Vec<f64>,
-    /// `r_i + r_j`.
-    pub rsum: Vec<f64>,
+    /// The agents of each pair, `i < j`, row by row: (0, 1), (0, 2) … (0, n−1), (1, 2) …; the
+    /// padding lanes repeat the first pair (their results are never read).
+    pub i: Vec<u32>,
+    pub j: Vec<u32>,
+    /// The agent count the pairs were made for.
+    n: usize,
     /// Force on `i` (the force on `j` is minus it).
     pub fx: Vec<f64>,
     pub fy: Vec<f64>,
 }
 
 impl PairLanes {
-    /// Sizes every array to `len` lanes (a multiple of [`PAD`]); lanes past the pairs written by
-    /// the caller are far apart and at rest, so they come out as zero.
-    pub(super) fn resize(&mut self, len: usize) {
-        if self.rx.len() == len {
+    /// Makes the pairs of `n` agents, in [`PAD`]-lane blocks.
+    pub(super) fn resize(&mut self, n: usize) {
+        if self.n == n && !self.i.is_empty() || n < 2 {
+            self.n = n;
+            if n < 2 {
+                self.i.clear();
+                self.j.clear();
+                self.fx.clear();
+                self.fy.clear();
+            }
             return;
         }
-        self.rx.resize(len, 1e6);
-        self.ry.resize(len, 0.0);
-        self.dvx.resize(len, 0.0);
-        self.dvy.resize(len, 0.0);
-        self.rsum.resize(len, 0.0);
+        self.n = n;
+        self.i.clear();
+        self.j.clear();
+        for i in 0..n {
+            for j in i + 1..n {
+                self.i.push(i as u32);
+                self.j.push(j as u32);
+            }
+        }
+        let len = self.i.len().div_ceil(PAD) * PAD;
+        self.i.resize(len, 0);
+        self.j.resize(len, 1);
         self.fx.resize(len, 0.0);
         self.fy.resize(len, 0.0);
+    }
+
+    /// The number of real pairs.
+    pub(super) fn count(&self) -> usize {
+        self.n * self.n.saturating_sub(1) / 2
     }
 }
 
@@ -114,12 +130,19 @@ pub(super) struct AgentLanes {
 }
 
 impl AgentLanes {
-    /// Sizes every array to `len` lanes (a multiple of [`PAD`]); what the padding lanes compute
-    /// is never read.
-    pub(super) fn resize(&mut self, len: usize) {
-        if self.px.len() == len {
-            return;
+    /// Sizes every array for `n` agents ([`PAD`]-lane blocks) and puts the padding lanes far
+    /// away, outside every polygon's bounding box; what they compute is never read.
+    pub(super) fn resize(&mut self, n: usize) {
+        let len = n.div_ceil(PAD) * PAD;
+        if self.px.len() != len {
+            self.resize_to(len);
         }
+        for p in n..len {
+            (self.px[p], self.py[p]) = (1e12, 1e12);
+        }
+    }
+
+    fn resize_to(&mut self, len: usize) {
         for v in [
             &mut self.px,
             &mut self.py,
@@ -252,9 +275,11 @@ multiversion! {
 
 #[inline(always)]
 fn pairs_impl(k: &Derived, a: &AgentLanes, l: &mut PairLanes, n: usize) -> usize {
-    let PairLanes { rx, ry, dvx, dvy, rsum, fx, fy } = l;
-    gather_kernel(&a.px[..n], &a.py[..n], &a.vx[..n], &a.vy[..n], &a.r[..n], rx, ry, dvx, dvy, rsum);
-    pair_kernel(k, rx, ry, dvx, dvy, rsum, fx, fy)
+    let PairLanes { i, j, fx, fy, .. } = l;
+    if n < 2 {
+        return 0;
+    }
+    pair_kernel(k, &a.px[..n], &a.py[..n], &a.vx[..n], &a.vy[..n], &a.r[..n], i, j, fx, fy)
 }
 
 /// The pair kernel on slices (each its own argument, so the compiler knows they do not overlap).
@@ -262,21 +287,26 @@ fn pairs_impl(k: &Derived, a: &AgentLanes, l: &mut PairLanes, n: usize) -> usize
 #[allow(clippy::too_many_arguments, clippy::neg_cmp_op_on_partial_ord)]
 fn pair_kernel(
     k: &Derived,
-    rx: &[f64],
-    ry: &[f64],
-    dvx: &[f64],
-    dvy: &[f64],
-    rsum: &[f64],
+    px: &[f64],
+    py: &[f64],
+    vx: &[f64],
+    vy: &[f64],
+    r: &[f64],
+    pi: &[u32],
+    pj: &[u32],
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> usize {
-    let len = rx.len();
-    let (ry, dvx, dvy, rsum) = (&ry[..len], &dvx[..len], &dvy[..len], &rsum[..len]);
-    let (fx, fy) = (&mut fx[..len], &mut fy[..len]);
+    let len = pi.len();
+    let (pj, fx, fy) = (&pj[..len], &mut fx[..len], &mut fy[..len]);
+    let last = px.len() - 1;
+    let (py, vx, vy, r) = (&py[..=last], &vx[..=last], &vy[..=last], &r[..=last]);
     let social_on = k.a > 0.0;
     let mut rare = 0usize;
     for p in 0..len {
-        let (rx, ry, dvx, dvy, rsum) = (rx[p], ry[p], dvx[p], dvy[p], rsum[p]);
+        // Clamped (a no-op for the pairs made by `resize`), so the loads need no bounds checks.
+        let (i, j) = ((pi[p] as usize).min(last), (pj[p] as usize).min(last));
+        let (rx, ry, dvx, dvy, rsum) = (px[j] - px[i], py[j] - py[i], vx[i] - vx[j], vy[i] - vy[j], r[i] + r[j]);
         let d2 = rx * rx + ry * ry;
         let dv2 = dvx * dvx + dvy * dvy;
         let social_in = d2 <= k.cut_gamma2 * 2.0 * (k.lambda2 * dv2 + 1.0);
@@ -373,11 +403,19 @@ fn obstacles_impl(k: &Derived, polys: &[Polygon], l: &mut AgentLanes) -> usize {
             let len2 = ab.norm_squared();
             *slot = Edge { a, ab, len2, degenerate: len2 <= f64::EPSILON, by: b.y };
         }
+        // Only lanes inside the bounding box need the crossing test (and its division); when
+        // there are none, a copy without it gives the same result.
+        let (min, max) = poly.bounds();
+        let any_in_box = px.iter().zip(py.iter()).any(|(&x, &y)| !(x < min.x || y < min.y || x > max.x || y > max.y));
         // A constant number of edges lets the compiler unroll the edge loop and vectorise the
         // lane loop around it; other polygons run the same code on a runtime edge list.
         macro_rules! run {
             ($edges:expr) => {
-                polygon_kernel(k, poly, $edges, first, last, px, py, r, fx, fy, ox, oy)
+                if any_in_box {
+                    polygon_kernel::<true>(k, poly, $edges, first, last, px, py, r, fx, fy, ox, oy)
+                } else {
+                    polygon_kernel::<false>(k, poly, $edges, first, last, px, py, r, fx, fy, ox, oy)
+                }
             };
         }
         rare += match count {
@@ -394,10 +432,11 @@ fn obstacles_impl(k: &Derived, polys: &[Polygon], l: &mut AgentLanes) -> usize {
 
 /// The repulsion of one polygon on every lane, added to `ox`, `oy` (set, for the `first`
 /// polygon); after the `last` one the sum is made finite and added to `fx`, `fy`. Returns the
-/// number of lanes exactly on this polygon's boundary.
+/// number of lanes exactly on this polygon's boundary. Without `CROSSING` no lane may lie in
+/// the polygon's bounding box (there the parity is not counted anyway).
 #[inline(always)]
 #[allow(clippy::too_many_arguments, clippy::neg_cmp_op_on_partial_ord)]
-fn polygon_kernel(
+fn polygon_kernel<const CROSSING: bool>(
     k: &Derived,
     poly: &Polygon,
     edges: &[Edge],
@@ -435,9 +474,11 @@ fn polygon_kernel(
             best_d = if better { d } else { best_d };
             best_x = if better { qx } else { best_x };
             best_y = if better { qy } else { best_y };
-            let straddles = (e.a.y > y) != (e.by > y);
-            let cx = e.a.x + (y - e.a.y) / (e.by - e.a.y) * e.ab.x;
-            inside ^= in_box & straddles & (x < cx);
+            if CROSSING {
+                let straddles = (e.a.y > y) != (e.by > y);
+                let cx = e.a.x + (y - e.a.y) / (e.by - e.a.y) * e.ab.x;
+                inside ^= in_box & straddles & (x < cx);
+            }
         }
         // `ObstacleSet::nearby_points`
         let range = k.obs_threshold + r[p];
@@ -540,40 +581,6 @@ fn integrate_kernel(
     }
 }
 
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn gather_kernel(
-    px: &[f64],
-    py: &[f64],
-    vx: &[f64],
-    vy: &[f64],
-    r: &[f64],
-    rx: &mut [f64],
-    ry: &mut [f64],
-    dvx: &mut [f64],
-    dvy: &mut [f64],
-    rsum: &mut [f64],
-) {
-    let n = px.len();
-    let (py, vx, vy, r) = (&py[..n], &vx[..n], &vy[..n], &r[..n]);
-    let mut p = 0;
-    for i in 0..n {
-        // Row i: the pairs (i, i+1..n).
-        let m = n - 1 - i;
-        let (rx, ry, dvx, dvy, rsum) =
-            (&mut rx[p..p + m], &mut ry[p..p + m], &mut dvx[p..p + m], &mut dvy[p..p + m], &mut rsum[p..p + m]);
-        let (pxj, pyj, vxj, vyj, rj) = (&px[i + 1..], &py[i + 1..], &vx[i + 1..], &vy[i + 1..], &r[i + 1..]);
-        for t in 0..m {
-            rx[t] = pxj[t] - px[i];
-            ry[t] = pyj[t] - py[i];
-            dvx[t] = vx[i] - vxj[t];
-            dvy[t] = vy[i] - vyj[t];
-            rsum[t] = r[i] + rj[t];
-        }
-        p += m;
-    }
-}
-
 /// Adds the pair forces of `l` to the agent lanes' forces in the order of the scalar pair loop:
 /// row i's forces summed into i, each subtracted from its j as it comes.
 pub(super) fn scatter_pairs(l: &PairLanes, a: &mut AgentLanes, n: usize) {
@@ -604,6 +611,8 @@ fn scatter_kernel(gx: &[f64], gy: &[f64], fx: &mut [f64], fy: &mut [f64]) {
 
 /// The scalar reference for one lane of [`PairLanes`] (used for the rare lanes and in tests).
 #[inline]
-pub(super) fn pair_scalar(k: &Derived, rx: f64, ry: f64, dvx: f64, dvy: f64, rsum: f64) -> Vec2 {
-    SocialForce::pair(k, Vec2::zeros(), Vec2::new(dvx, dvy), Vec2::new(rx, ry), Vec2::zeros(), rsum)
+pub(super) fn pair_scalar(k: &Derived, a: &AgentLanes, i: usize, j: usize) -> Vec2 {
+    let (pi, vi) = (Vec2::new(a.px[i], a.py[i]), Vec2::new(a.vx[i], a.vy[i]));
+    let (pj, vj) = (Vec2::new(a.px[j], a.py[j]), Vec2::new(a.vx[j], a.vy[j]));
+    SocialForce::pair(k, pi, vi, pj, vj, a.r[i] + a.r[j])
 }
