@@ -1,7 +1,7 @@
 //! Simulator benchmarks: one decision step of the environment, the crowd step alone, and A*.
 //! Run with `cargo bench -p socialstar-sim --bench sim`; figures go to BENCHMARKS.md.
 
-use criterion::{criterion_group, criterion_main, BatchSize, BenchmarkId, Criterion};
+use criterion::{criterion_group, criterion_main, BatchSize, Bencher, BenchmarkId, Criterion};
 use socialstar_sim::crowd::orca::{OrcaParams, OrcaReplan};
 use socialstar_sim::crowd::sfm::SfmParams;
 use socialstar_sim::crowd::{Agent, Behavior, Crowd, CrowdModelKind, Human};
@@ -47,6 +47,32 @@ fn warmed_env_with(model: &str, count: usize, wall: bool, cfg: EnvConfig) -> Env
     env
 }
 
+/// Times `step` on a few copies of `template`, each reset to it before every timed batch, so a
+/// timed step starts from the template's state with its copy in cache, as a crowd or an
+/// environment is during an episode. (Criterion's `iter_batched_ref` steps batches of fresh
+/// copies large enough to fall out of the cache, which made the times swing by up to 1.7×.)
+fn bench_copies<T: Clone>(b: &mut Bencher, template: &T, mut step: impl FnMut(&mut T)) {
+    const COPIES: usize = 16;
+    let mut copies = vec![template.clone(); COPIES];
+    b.iter_custom(|iters| {
+        let mut total = Duration::ZERO;
+        let mut left = iters;
+        while left > 0 {
+            let k = left.min(COPIES as u64) as usize;
+            for copy in &mut copies[..k] {
+                copy.clone_from(template);
+            }
+            let t = Instant::now();
+            for copy in &mut copies[..k] {
+                step(copy);
+            }
+            total += t.elapsed();
+            left -= k as u64;
+        }
+        total
+    })
+}
+
 fn env_step(c: &mut Criterion) {
     let mut group = c.benchmark_group("env_step");
     for model in ["sfm", "orca"] {
@@ -57,7 +83,9 @@ fn env_step(c: &mut Criterion) {
                 let action = policy.act(env.observation(), env.world());
                 let id = format!("{model}/{count}/{}", if wall { "wall" } else { "open" });
                 group.bench_function(BenchmarkId::from_parameter(id), |b| {
-                    b.iter_batched_ref(|| env.clone(), |e| black_box(e.step(action)), BatchSize::SmallInput)
+                    bench_copies(b, &env, |e| {
+                        black_box(e.step(action));
+                    })
                 });
             }
         }
@@ -90,7 +118,7 @@ fn crowd_step(c: &mut Criterion) {
         let robot = Agent { pos: r.pos, vel: r.vel, radius: r.radius, v_pref: r.v_pref };
         let id = format!("{model}/{count}/{}", if wall { "wall" } else { "open" });
         group.bench_function(BenchmarkId::from_parameter(id), |b| {
-            b.iter_batched_ref(|| crowd.clone(), |cr| cr.step(0.25, &robot, &obstacles), BatchSize::SmallInput)
+            bench_copies(b, &crowd, |cr| cr.step(0.25, &robot, &obstacles))
         });
     }
     group.finish();
