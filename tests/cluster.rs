@@ -3,14 +3,13 @@
 //! /metrics, the `query` command and a stream of malformed messages sent from the test.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{channel, Receiver};
-use std::sync::{Arc, Mutex};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{metrics_addr, router_endpoint, wait_for, write_config, Procs};
 use socialstar_proto::{keys, JointState, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind};
 
 const RUN: &str = "itest";
@@ -18,165 +17,10 @@ const RUN: &str = "itest";
 const OVERALL: Duration = Duration::from_secs(420);
 /// One step's default bound.
 const STEP: Duration = Duration::from_secs(90);
-const POLL: Duration = Duration::from_millis(250);
 
-/// Only what differs from configs/default.toml; merged into its tables.
-const OVERRIDES: &str = r#"
-[agent.train]
-warmup = 64
-[agent.dqn]
-batch_size = 32
-[cluster.replay]
-min_size = 64
-[cluster.learner]
-publish_every = 5
-checkpoint_every = 0
-poll_ms = 20
-[cluster.worker]
-publish_batch = 16
-"#;
-
-// ---------------------------------------------------------------------------------------------
-// processes
-
-struct Proc {
-    name: String,
-    child: Child,
-    log: Arc<Mutex<Vec<String>>>,
-    lines: Receiver<String>,
-}
-
-/// Kills every child on drop (also when the test panics), and prints their logs' tails then.
-#[derive(Default)]
-struct Cluster {
-    procs: Vec<Proc>,
-}
-
-impl Drop for Cluster {
-    fn drop(&mut self) {
-        for p in &mut self.procs {
-            let _ = p.child.kill();
-        }
-        for p in &mut self.procs {
-            let _ = p.child.wait();
-        }
-        if std::thread::panicking() {
-            for p in &self.procs {
-                let log = p.log.lock().unwrap();
-                let from = log.len().saturating_sub(30);
-                eprintln!("----- last stderr lines of {} -----", p.name);
-                for l in &log[from..] {
-                    eprintln!("  {l}");
-                }
-            }
-        }
-    }
-}
-
-fn strip_ansi(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    let mut chars = s.chars().peekable();
-    while let Some(c) = chars.next() {
-        if c == '\u{1b}' {
-            if chars.peek() == Some(&'[') {
-                chars.next();
-                for d in chars.by_ref() {
-                    if ('@'..='~').contains(&d) {
-                        break;
-                    }
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-impl Cluster {
-    fn spawn(&mut self, name: &str, args: &[&str]) -> usize {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_socialstar"))
-            .args(args)
-            .env("NO_COLOR", "1")
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
-        let stderr = child.stderr.take().unwrap();
-        let log = Arc::new(Mutex::new(Vec::new()));
-        let (tx, rx) = channel();
-        let log2 = log.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines() {
-                let Ok(line) = line else { break };
-                let line = strip_ansi(&line);
-                log2.lock().unwrap().push(line.clone());
-                let _ = tx.send(line);
-            }
-        });
-        self.procs.push(Proc { name: name.to_string(), child, log, lines: rx });
-        self.procs.len() - 1
-    }
-
-    /// Waits for a stderr line of process `i` from which `pick` extracts something.
-    fn wait_line<T>(&mut self, i: usize, what: &str, deadline: Instant, pick: impl Fn(&str) -> Option<T>) -> T {
-        let step_end = (Instant::now() + STEP).min(deadline);
-        loop {
-            let now = Instant::now();
-            if now >= step_end {
-                panic!("step `{}: {what}` timed out", self.procs[i].name);
-            }
-            match self.procs[i].lines.recv_timeout((step_end - now).min(POLL)) {
-                Ok(line) => {
-                    if let Some(v) = pick(&line) {
-                        return v;
-                    }
-                }
-                Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {}
-                Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => {
-                    let status = self.procs[i].child.try_wait();
-                    panic!("step `{}: {what}`: stderr closed (exit status {status:?})", self.procs[i].name);
-                }
-            }
-            if let Ok(Some(status)) = self.procs[i].child.try_wait() {
-                // drain what is left before giving up
-                while let Ok(line) = self.procs[i].lines.try_recv() {
-                    if let Some(v) = pick(&line) {
-                        return v;
-                    }
-                }
-                panic!("step `{}: {what}`: process exited with {status}", self.procs[i].name);
-            }
-        }
-    }
-
-    fn assert_all_alive(&mut self, step: &str) {
-        for p in &mut self.procs {
-            match p.child.try_wait() {
-                Ok(None) => {}
-                other => panic!("step `{step}`: {} is no longer running ({other:?})", p.name),
-            }
-        }
-    }
-}
-
-fn metrics_addr(line: &str) -> Option<SocketAddr> {
-    let rest =
-        &line[line.find("serving Prometheus metrics on http://")? + "serving Prometheus metrics on http://".len()..];
-    rest[..rest.find("/metrics")?].parse().ok()
-}
-
-fn router_endpoint(line: &str) -> Option<String> {
-    if !line.contains("router up") {
-        return None;
-    }
-    let rest = &line[line.find("endpoints=")?..];
-    let at = rest.find("tcp/127.0.0.1:")? + "tcp/127.0.0.1:".len();
-    let port: String = rest[at..].chars().take_while(|c| c.is_ascii_digit()).collect();
-    let port: u16 = port.parse().ok()?;
-    (port != 0).then(|| format!("tcp/127.0.0.1:{port}"))
+/// The end of a step that starts now: [`STEP`] from now, or the overall deadline.
+fn step_end(deadline: Instant) -> Instant {
+    (Instant::now() + STEP).min(deadline)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -297,43 +141,6 @@ fn metric(samples: &[Sample], name: &str, labels: &[(&str, &str)]) -> f64 {
         .sum()
 }
 
-/// Polls `f` every 250 ms until it returns `Some`, up to `limit` (and the overall deadline).
-fn wait_for<T>(step: &str, limit: Duration, deadline: Instant, mut f: impl FnMut() -> Option<T>) -> T {
-    let start = Instant::now();
-    let end = (start + limit).min(deadline);
-    loop {
-        if let Some(v) = f() {
-            eprintln!("[cluster test] {step}: ok after {:.1} s", start.elapsed().as_secs_f64());
-            return v;
-        }
-        if Instant::now() >= end {
-            panic!("step `{step}` timed out after {:.1} s", start.elapsed().as_secs_f64());
-        }
-        std::thread::sleep(POLL);
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// config
-
-fn merge(base: &mut toml::Table, over: toml::Table) {
-    for (k, v) in over {
-        match (base.get_mut(&k), v) {
-            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-            (_, v) => {
-                base.insert(k, v);
-            }
-        }
-    }
-}
-
-fn write_config(path: &Path) {
-    let mut base: toml::Table = toml::from_str(include_str!("../configs/default.toml")).expect("default.toml parses");
-    let over: toml::Table = toml::from_str(OVERRIDES).unwrap();
-    merge(&mut base, over);
-    std::fs::write(path, toml::to_string(&base).unwrap()).unwrap();
-}
-
 // ---------------------------------------------------------------------------------------------
 // malformed messages
 
@@ -402,12 +209,12 @@ fn cluster_trains_answers_and_survives_garbage() {
     let ckpt = tmp.path().join("ckpt");
     let ckpt = ckpt.to_str().unwrap().to_string();
 
-    let mut cluster = Cluster::default();
+    let mut cluster = Procs::default();
 
     // --- the router
     let r = cluster.spawn("router", &["router", "--listen", "tcp/127.0.0.1:0", "--metrics", "127.0.0.1:0"]);
-    let router_metrics = cluster.wait_line(r, "metrics address", deadline, metrics_addr);
-    let endpoint = cluster.wait_line(r, "router endpoint", deadline, router_endpoint);
+    let router_metrics = cluster.wait_line(r, "metrics address", step_end(deadline), metrics_addr);
+    let endpoint = cluster.wait_line(r, "router endpoint", step_end(deadline), |l| router_endpoint(l, "tcp"));
     eprintln!("[cluster test] router at {endpoint}, metrics {router_metrics} ({:.1} s)", t0.elapsed().as_secs_f64());
 
     // --- the services
@@ -428,7 +235,7 @@ fn cluster_trains_answers_and_survives_garbage() {
         idx.push((name.to_string(), cluster.spawn(name, &args)));
     }
     for (name, i) in &idx {
-        let a = cluster.wait_line(*i, "metrics address", deadline, metrics_addr);
+        let a = cluster.wait_line(*i, "metrics address", step_end(deadline), metrics_addr);
         addrs.insert(name.clone(), a);
     }
     eprintln!("[cluster test] all services up ({:.1} s): {addrs:?}", t0.elapsed().as_secs_f64());
@@ -441,7 +248,7 @@ fn cluster_trains_answers_and_survives_garbage() {
         let p2 = metric(&get("w2")?, "socialstar_worker_transitions_published_total", &[]);
         (inserted > 0.0 && p1 > 0.0 && p2 > 0.0).then_some(())
     });
-    cluster.assert_all_alive("1");
+    cluster.assert_alive("1");
 
     // --- 2. the learner publishes weights, the workers apply them
     wait_for("2a. learner weights version >= 2", Duration::from_secs(180), deadline, || {
@@ -452,7 +259,7 @@ fn cluster_trains_answers_and_survives_garbage() {
         let v2 = metric(&get("w2")?, "socialstar_worker_weights_version", &[]);
         (v1 >= 1.0 && v2 >= 1.0).then_some(())
     });
-    cluster.assert_all_alive("2");
+    cluster.assert_alive("2");
     for (name, metric_name) in [
         ("replay", "socialstar_replay_inserted_total"),
         ("learner", "socialstar_learner_updates_total"),
@@ -491,7 +298,7 @@ fn cluster_trains_answers_and_survives_garbage() {
         format!("{out}{err}").contains("unknown policy"),
         "step 3b: the refusal does not say `unknown policy`: stdout {out} stderr {err}"
     );
-    cluster.assert_all_alive("3");
+    cluster.assert_alive("3");
 
     // --- 4. every /metrics body is valid Prometheus text
     for (name, addr) in &addrs {
@@ -547,13 +354,13 @@ fn cluster_trains_answers_and_survives_garbage() {
     wait_for("5b. every service still serves /metrics", Duration::from_secs(30), deadline, || {
         addrs.keys().all(|n| get(n).is_some()).then_some(())
     });
-    cluster.assert_all_alive("5b");
+    cluster.assert_alive("5b");
     // Training continues after the garbage: the learner's version keeps rising.
     let v = metric(&get("learner").expect("learner /metrics"), "socialstar_learner_weights_version", &[]);
     wait_for("5c. learner still publishing after garbage", STEP, deadline, || {
         (metric(&get("learner")?, "socialstar_learner_weights_version", &[]) > v).then_some(())
     });
-    cluster.assert_all_alive("5c");
+    cluster.assert_alive("5c");
     rt.block_on(async {
         let _ = session.close().await;
     });

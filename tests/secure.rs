@@ -13,14 +13,15 @@
 //!    worker's credentials reach the replay's subscriber, with the learner's they do not.
 
 use std::collections::BTreeMap;
-use std::io::{BufRead, BufReader, Read, Write};
+use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError};
+use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
+mod common;
+use common::{metrics_addr, router_endpoint, wait_for, write_config, Procs, ZENOH_ALLOC_ABORT};
 use socialstar_runtime::zenoh;
 use socialstar_runtime::ZenohArgs;
 use tokio::time::timeout;
@@ -30,153 +31,11 @@ const RUN: &str = "sectest";
 const PROBE_RUN: &str = "aclprobe";
 const OVERALL: Duration = Duration::from_secs(360);
 const STEP: Duration = Duration::from_secs(120);
-const POLL: Duration = Duration::from_millis(250);
 /// Bound on opening one in-process session (a refused one fails well within it).
 const OPEN: Duration = Duration::from_secs(20);
 
-/// Only what differs from configs/default.toml (as in tests/cluster.rs): learn from the start.
-const OVERRIDES: &str = r#"
-[agent.train]
-warmup = 64
-[agent.dqn]
-batch_size = 32
-[cluster.replay]
-min_size = 64
-[cluster.learner]
-publish_every = 5
-checkpoint_every = 0
-poll_ms = 20
-[cluster.worker]
-publish_batch = 16
-"#;
-
 // ---------------------------------------------------------------------------------------------
 // processes
-
-struct Proc {
-    name: String,
-    child: Child,
-    log: Arc<Mutex<Vec<String>>>,
-    lines: Receiver<String>,
-}
-
-/// Kills every child on drop (also when the test panics) and then prints their logs' tails.
-#[derive(Default)]
-struct Procs(Vec<Proc>);
-
-impl Drop for Procs {
-    fn drop(&mut self) {
-        for p in &mut self.0 {
-            let _ = p.child.kill();
-        }
-        for p in &mut self.0 {
-            let _ = p.child.wait();
-        }
-        if std::thread::panicking() {
-            for p in &self.0 {
-                let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
-                if log.iter().any(|l| l.contains("memory allocation of")) {
-                    ZENOH_ALLOC_ABORT.store(true, std::sync::atomic::Ordering::SeqCst);
-                }
-                eprintln!("----- last stderr lines of {} -----", p.name);
-                for l in &log[log.len().saturating_sub(30)..] {
-                    eprintln!("  {l}");
-                }
-            }
-        }
-    }
-}
-
-impl Procs {
-    fn spawn(&mut self, name: &str, args: &[String]) -> usize {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_socialstar"))
-            .args(args)
-            .env("NO_COLOR", "1")
-            .env("RUST_LOG", "info")
-            .stdin(Stdio::null())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
-        let stderr = child.stderr.take().expect("piped stderr");
-        let log = Arc::new(Mutex::new(Vec::new()));
-        let (tx, rx) = channel();
-        let log2 = log.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines() {
-                let Ok(line) = line else { break };
-                let line = strip_ansi(&line);
-                log2.lock().unwrap_or_else(|e| e.into_inner()).push(line.clone());
-                let _ = tx.send(line);
-            }
-        });
-        self.0.push(Proc { name: name.to_owned(), child, log, lines: rx });
-        self.0.len() - 1
-    }
-
-    /// Waits for a stderr line of process `i` from which `pick` extracts something.
-    fn wait_line<T>(&mut self, i: usize, what: &str, pick: impl Fn(&str) -> Option<T>) -> T {
-        let end = Instant::now() + STEP;
-        let p = &mut self.0[i];
-        loop {
-            let left = end.saturating_duration_since(Instant::now());
-            assert!(!left.is_zero(), "`{}: {what}` timed out", p.name);
-            match p.lines.recv_timeout(left.min(POLL)) {
-                Ok(line) => {
-                    if let Some(v) = pick(&line) {
-                        return v;
-                    }
-                }
-                Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => {
-                    panic!("`{}: {what}`: the process ended ({:?})", p.name, p.child.try_wait())
-                }
-            }
-        }
-    }
-
-    fn assert_alive(&mut self, step: &str) {
-        for p in &mut self.0 {
-            if let Ok(Some(status)) = p.child.try_wait() {
-                panic!("step `{step}`: {} exited with {status}", p.name);
-            }
-        }
-    }
-}
-
-fn strip_ansi(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    let mut chars = s.chars();
-    while let Some(c) = chars.next() {
-        if c == '\u{1b}' {
-            for d in chars.by_ref() {
-                if d.is_ascii_alphabetic() {
-                    break;
-                }
-            }
-        } else {
-            out.push(c);
-        }
-    }
-    out
-}
-
-fn metrics_addr(line: &str) -> Option<SocketAddr> {
-    const AT: &str = "serving Prometheus metrics on http://";
-    let rest = &line[line.find(AT)? + AT.len()..];
-    rest[..rest.find("/metrics")?].parse().ok()
-}
-
-/// The router's TLS endpoint from its `router up endpoints=[...]` line.
-fn tls_endpoint(line: &str) -> Option<String> {
-    if !line.contains("router up") {
-        return None;
-    }
-    let at = line.find("tls/127.0.0.1:")? + "tls/127.0.0.1:".len();
-    let port: String = line[at..].chars().take_while(char::is_ascii_digit).collect();
-    let port: u16 = port.parse().ok()?;
-    (port != 0).then(|| format!("tls/127.0.0.1:{port}"))
-}
 
 /// Sum of the samples of `name` in a Prometheus text body (any labels).
 fn scrape(addr: SocketAddr, name: &str) -> Option<f64> {
@@ -200,19 +59,6 @@ fn scrape(addr: SocketAddr, name: &str) -> Option<f64> {
     total
 }
 
-fn wait_for<T>(step: &str, deadline: Instant, mut f: impl FnMut() -> Option<T>) -> T {
-    let start = Instant::now();
-    let end = (start + STEP).min(deadline);
-    loop {
-        if let Some(v) = f() {
-            eprintln!("[secure test] {step}: ok after {:.1} s", start.elapsed().as_secs_f64());
-            return v;
-        }
-        assert!(Instant::now() < end, "step `{step}` timed out after {:.1} s", start.elapsed().as_secs_f64());
-        std::thread::sleep(POLL);
-    }
-}
-
 // ---------------------------------------------------------------------------------------------
 // material
 
@@ -231,22 +77,6 @@ fn make_certs(out: &Path) {
     let ca_key =
         std::fs::read_dir(out).unwrap().flatten().any(|e| e.file_name().to_string_lossy().starts_with("ca-key"));
     assert!(!ca_key, "the CA's private key was left in {}", out.display());
-}
-
-fn write_config(path: &Path) {
-    fn merge(base: &mut toml::Table, over: toml::Table) {
-        for (k, v) in over {
-            match (base.get_mut(&k), v) {
-                (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge(b, o),
-                (_, v) => {
-                    base.insert(k, v);
-                }
-            }
-        }
-    }
-    let mut base: toml::Table = toml::from_str(include_str!("../configs/default.toml")).expect("default.toml parses");
-    merge(&mut base, toml::from_str(OVERRIDES).expect("overrides parse"));
-    std::fs::write(path, toml::to_string(&base).expect("config serialises")).expect("write the config");
 }
 
 fn password(dir: &Path, user: &str) -> String {
@@ -332,9 +162,6 @@ async fn probe(sub: &zenoh::Session, allowed: &zenoh::Session, denied: &zenoh::S
 
 // ---------------------------------------------------------------------------------------------
 
-/// Set when a service of a failed run died of an allocation abort inside zenoh.
-static ZENOH_ALLOC_ABORT: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
-
 #[test]
 fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
     // zenoh 1.10.2 sometimes aborts a process ("memory allocation of <pointer-sized> bytes
@@ -375,8 +202,8 @@ fn secured_scenario() {
             .chain([zcfg("router")])
             .collect();
     let r = procs.spawn("router", &router_args);
-    let router_metrics = procs.wait_line(r, "metrics address", metrics_addr);
-    let endpoint = procs.wait_line(r, "TLS endpoint", tls_endpoint);
+    let router_metrics = procs.wait_line(r, "metrics address", Instant::now() + STEP, metrics_addr);
+    let endpoint = procs.wait_line(r, "TLS endpoint", Instant::now() + STEP, |l| router_endpoint(l, "tls"));
     eprintln!("[secure test] router at {endpoint} ({:.1} s)", t0.elapsed().as_secs_f64());
 
     let service = |cmd: &str, name: &str, extra: &[&str]| -> Vec<String> {
@@ -396,17 +223,17 @@ fn secured_scenario() {
     let mut addrs: BTreeMap<&str, SocketAddr> = BTreeMap::new();
     let idx: Vec<(&str, usize)> = specs.iter().map(|(name, args)| (*name, procs.spawn(name, args))).collect();
     for (name, i) in idx {
-        addrs.insert(name, procs.wait_line(i, "metrics address", metrics_addr));
+        addrs.insert(name, procs.wait_line(i, "metrics address", Instant::now() + STEP, metrics_addr));
     }
     let get = |name: &str, metric: &str| scrape(addrs[name], metric);
 
-    wait_for("1a. the router counts the worker", deadline, || {
+    wait_for("1a. the router counts the worker", STEP, deadline, || {
         (scrape(router_metrics, "socialstar_workers_alive")? == 1.0).then_some(())
     });
-    wait_for("1b. transitions reach the replay", deadline, || {
+    wait_for("1b. transitions reach the replay", STEP, deadline, || {
         (get("replay", "socialstar_replay_inserted_total")? > 0.0).then_some(())
     });
-    wait_for("1c. the learner publishes and the worker applies its weights", deadline, || {
+    wait_for("1c. the learner publishes and the worker applies its weights", STEP, deadline, || {
         let learner = get("learner", "socialstar_learner_weights_version")?;
         let worker = get("worker", "socialstar_worker_weights_version")?;
         (learner >= 2.0 && worker >= 1.0).then_some(())
