@@ -1,9 +1,10 @@
 //! A hand-written CPU path for the SARL value network ([`crate::model::ValueNet`]): forward,
-//! backward and Adam on plain `f32` buffers with one-threaded `matrixmultiply::sgemm`.
+//! backward and Adam on plain `f32` buffers with the one-threaded `gemm` crate (the matrix kernels
+//! candle itself uses, with their AVX-512 variants enabled and chosen at run time).
 //!
 //! Why: the matrices here are small (≤ 567 rows × 150 columns), so candle spends most of its time
 //! in per-op overhead (allocating every intermediate, broadcasts, `cat`, the autograd graph)
-//! rather than in arithmetic. Measured on the 2-core AMD EPYC (Zen 1) we run on, with candle:
+//! rather than in arithmetic. Measured with candle on the 2-core machine we first ran on (Zen 1):
 //! ~4 ms per decision (81 states × 7 pedestrians) and ~16 ms per learner update (batch 64 × 7).
 //! This path does the same mathematics in place, in buffers that are reused from call to call,
 //! and skips work that the structure makes unnecessary:
@@ -16,10 +17,9 @@
 //!   once per state instead of once per pedestrian.
 //!
 //! What remains is ~46k multiply-adds per pedestrian row (30M per decision, 95M per update at
-//! default widths), all in sgemm. Measured (`benches/fastnet.rs`, one thread): decision forward
-//! 1.8 ms (candle 3.9 ms), update 5.7 ms (candle 16.4 ms). That is near the floor: this core
-//! peaks at ~45 GFLOP/s (two 128-bit FMA pipes), i.e. ≥ 1.3 ms and ≥ 4.2 ms for that work; the
-//! profile is ~83% inside matrixmultiply's FMA kernel and ~9% in its operand packing.
+//! default widths), all in the matrix kernel. Measured (`benches/fastnet.rs`, one thread, see
+//! BENCHMARKS.md for the machine): a decision's forward ~0.6 ms, an update ~3 ms. `gemm` beat
+//! `matrixmultiply` (AVX2 kernels only) by ~15–20 % on this AVX-512 core at these shapes.
 //! The results equal candle's to float rounding (`tests/fastnet.rs` checks forward, every
 //! gradient and five Adam steps against candle).
 //!
@@ -104,24 +104,30 @@ fn gemm((m, k, n): (usize, usize, usize), a: View, b: View, beta: f32, c: &mut [
         }
         return;
     }
-    // SAFETY: the assert above keeps every element sgemm touches inside its slice; `c` is a
-    // unique borrow, so it cannot alias `a` or `b`.
+    // SAFETY: the assert above keeps every element the kernel touches inside its slice; `c` is a
+    // unique borrow, so it cannot alias `a` or `b`. `gemm` computes dst ← α·dst + β·lhs·rhs and
+    // reads dst only when asked, so our β becomes its α.
     unsafe {
-        matrixmultiply::sgemm(
+        gemm::gemm(
             m,
-            k,
             n,
-            1.0,
-            a.d.as_ptr(),
-            a.rs as isize,
-            a.cs as isize,
-            b.d.as_ptr(),
-            b.rs as isize,
-            b.cs as isize,
-            beta,
+            k,
             c.as_mut_ptr(),
-            rsc as isize,
             1,
+            rsc as isize,
+            beta != 0.0,
+            a.d.as_ptr(),
+            a.cs as isize,
+            a.rs as isize,
+            b.d.as_ptr(),
+            b.cs as isize,
+            b.rs as isize,
+            beta,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
         );
     }
 }
