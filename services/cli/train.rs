@@ -13,6 +13,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use socialstar_agent::checkpoint;
 use socialstar_agent::train::{train, LogRow, Validation, ValidationSet};
+use socialstar_report::train_log::TrainLogRow;
 use socialstar_sim::env::Env;
 use socialstar_sim::eval::{evaluate, Metrics};
 use socialstar_sim::scenario::Scenario;
@@ -113,6 +114,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     eprintln!("evaluating {} on circle_crossing", chosen.display());
     let metrics = final_evaluation(&chosen, &cfg, args.eval_episodes, &out.join("eval"))?;
     let mut record = checkpoint::load_record(&chosen)?;
+    fill_from_log(&mut record, &log)?;
     let validation = match validation {
         Some(v) => serde_json::json!(v),
         None => record.evaluation.get("validation").cloned().unwrap_or(serde_json::Value::Null),
@@ -186,28 +188,37 @@ fn final_evaluation(path: &Path, cfg: &Config, episodes: usize, dir: &Path) -> R
 
 /// The paper's Fig. 4 from train_log.csv: mean return and success rate over episodes.
 pub fn reward_curve(log: &Path, svg: &Path) -> Result<()> {
-    let mut reader = csv::Reader::from_path(log).with_context(|| format!("cannot read {}", log.display()))?;
-    let mut ret = Vec::new();
-    let mut success = Vec::new();
-    for row in reader.deserialize::<LogRow>() {
-        let row = row.with_context(|| format!("{}: malformed row", log.display()))?;
-        ret.push((row.episodes as f64, row.mean_return));
-        success.push((row.episodes as f64, row.success_rate));
-    }
+    let rows = socialstar_report::train_log::read(log)?;
+    let series = |f: fn(&TrainLogRow) -> f64| rows.iter().map(|r| (r.episodes as f64, f(r))).collect::<Vec<_>>();
     socialstar_report::curve_svg(
         svg,
         "Training reward (mean discounted return, last 100 episodes)",
         "episode",
         "return",
-        &[("mean return".to_string(), ret)],
+        &[("mean return".to_string(), series(|r| r.mean_return))],
     )?;
-    let success_svg = svg.with_file_name("success_curve.svg");
     socialstar_report::curve_svg(
-        &success_svg,
+        &svg.with_file_name("success_curve.svg"),
         "Training success rate (last 100 episodes)",
         "episode",
         "success rate",
-        &[("success rate".to_string(), success)],
+        &[("success rate".to_string(), series(|r| r.success_rate))],
     )?;
+    Ok(())
+}
+
+/// The learner does not see episodes, so a cluster checkpoint's record says 0: take the count
+/// (and the orchestrator's env-step count and wall time) from the first log row at or past the
+/// checkpoint's update count.
+fn fill_from_log(record: &mut checkpoint::CheckpointRecord, log: &Path) -> Result<()> {
+    if record.episodes > 0 {
+        return Ok(());
+    }
+    let rows = socialstar_report::train_log::read(log)?;
+    if let Some(row) = rows.iter().find(|r| r.updates >= record.updates).or(rows.last()) {
+        record.episodes = row.episodes;
+        record.env_steps = record.env_steps.max(row.env_steps);
+        record.wall_time_s = record.wall_time_s.max(row.wall_s);
+    }
     Ok(())
 }

@@ -8,7 +8,11 @@
 //!   (`socialstar_learner_batch_wait_seconds_total`), before and after the replay's warm-up;
 //! - policy lag (`socialstar_learner_policy_lag_versions`).
 //!
-//! `cargo bench -p socialstar-learner --bench broadcast [-- SECONDS [WORKERS [query|stream]]]`
+//! `cargo bench -p socialstar-learner --bench broadcast [-- SECONDS [WORKERS [query|stream [STEPS_PER_UPDATE]]]]`
+//!
+//! STEPS_PER_UPDATE (default 0) is `cluster.worker.steps_per_update`: 0 leaves the workers
+//! unthrottled (the worst case: every simulation thread always runnable), 1 is how
+//! `socialstar train` runs them (one environment step per learner update).
 
 use anyhow::{Context, Result};
 use prometheus::core::Collector;
@@ -78,6 +82,7 @@ async fn main() -> Result<()> {
         Some("stream") => Sampling::Stream,
         Some(other) => anyhow::bail!("SAMPLING must be query or stream, not {other:?}"),
     };
+    let steps_per_update: f64 = args.next().map(|s| s.parse()).transpose().context("STEPS_PER_UPDATE")?.unwrap_or(0.0);
     let router = socialstar_runtime::open_session(&ZenohArgs {
         mode: Some(Mode::Router),
         listen: vec!["tcp/127.0.0.1:0".into()],
@@ -123,7 +128,7 @@ async fn main() -> Result<()> {
             seed: 0,
             env,
             agent: agent.clone(),
-            settings: WorkerSettings::default(),
+            settings: WorkerSettings { steps_per_update, ..WorkerSettings::default() },
         };
         tasks.spawn(socialstar_worker::run(wc, socialstar_runtime::open_session(&peer).await?, m, shutdown.clone()));
     }
@@ -150,7 +155,7 @@ async fn main() -> Result<()> {
     }
 
     let (bounds, cumulative, count, sum) = merged(&latency);
-    println!("{workers} workers, {sampling:?} sampling, {wall:.0} s, {updates} updates, {count} weight applications");
+    println!("{workers} workers, {sampling:?} sampling, steps per update {steps_per_update}, {wall:.0} s, {updates} updates, {count} weight applications");
     if count > 0 {
         println!(
             "publish → applied: p50 {}, p99 {}, mean {} (targets: p50 ≤ 20 ms, p99 ≤ 100 ms)",

@@ -64,9 +64,9 @@ impl Default for LearnerSettings {
             checkpoint_every: 5000,
             keep_every: 0,
             checkpoint_dir: PathBuf::from("runs/cluster/checkpoints"),
-            prefetch: 4,
+            prefetch: 8,
             sampling: Sampling::Query,
-            queries_in_flight: 2,
+            queries_in_flight: 4,
             max_policy_lag: 0,
             max_updates: 0,
             poll_ms: 10,
@@ -122,7 +122,7 @@ impl LearnerMetrics {
                     "socialstar_learner_policy_lag_versions",
                     "Versions between the acting policy and the learner's",
                 )
-                .buckets(vec![0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0]),
+                .buckets(vec![0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0, 512.0, 1024.0, 4096.0]),
             )?,
             batch_wait_seconds: Counter::new(
                 "socialstar_learner_batch_wait_seconds_total",

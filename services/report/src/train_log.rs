@@ -12,8 +12,12 @@ use crate::error::ReportError;
 /// One row of a training log, as far as the figures need it.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 pub struct TrainLogRow {
+    /// Wall time since the start of training (s).
+    pub wall_s: f64,
     pub env_steps: u64,
     pub episodes: u64,
+    /// Learner updates so far.
+    pub updates: u64,
     /// Success rate over the log's window.
     pub success_rate: f64,
     /// Mean return over the log's window.
@@ -55,12 +59,22 @@ mod tests {
         )
         .unwrap();
         let rows = read(&good).unwrap();
-        assert_eq!(rows, vec![TrainLogRow { env_steps: 100, episodes: 10, success_rate: 0.2, mean_return: -12.5 }]);
+        assert_eq!(
+            rows,
+            vec![TrainLogRow {
+                wall_s: 1.5,
+                env_steps: 100,
+                episodes: 10,
+                updates: 90,
+                success_rate: 0.2,
+                mean_return: -12.5
+            }]
+        );
         assert_eq!(beside(&dir.path().join("m.safetensors")), Some(good.clone()));
         assert_eq!(beside(&dir.path().join("other.safetensors")), None);
 
         let bad = dir.path().join("bad.csv");
-        std::fs::write(&bad, "episodes,mean_return\n1,x\n").unwrap();
+        std::fs::write(&bad, "wall_s,env_steps,episodes,updates,success_rate,mean_return\n1,1,1,1,0.5,x\n").unwrap();
         let e = read(&bad).unwrap_err().to_string();
         assert!(e.contains("bad.csv"), "{e}");
         let e = read(&dir.path().join("missing.csv")).unwrap_err().to_string();

@@ -51,10 +51,17 @@ pub struct WorkerSettings {
     /// imitation phase's regression) before acting with the policy. The demonstrations must hold
     /// at least the replay's minimum size, or the learner never starts.
     pub demonstration_updates: u64,
-    /// Take at most this many policy steps per learner update, counted from the worker's first
-    /// policy step (0 = unthrottled). Without it the workers outrun the learner (~10 steps per
-    /// update on 2 cores), and a budget in environment steps buys few updates.
+    /// Let the whole cluster take at most this many policy steps per learner update, counted
+    /// from this worker's first policy step in the learner's global step count (so 1.0 is one
+    /// step per update however many workers run; 0 = unthrottled). Without it the workers
+    /// outrun the learner (~10 steps per update on 2 cores), and a budget in environment steps
+    /// buys few updates.
     pub steps_per_update: f64,
+    /// Niceness added to the simulation thread (Linux; 0 = none). On shared cores the
+    /// network threads that deliver weights, and in `socialstar train` the learner and the
+    /// replay, then run first: the simulation is throttled to the learner anyway. Raising it
+    /// needs no privilege; a failure is logged and ignored.
+    pub sim_nice: i32,
     /// Stop after this many episodes (0 = run until shut down).
     pub max_episodes: u64,
     /// Train on this scenario (name or file) instead of the procedural mix.
@@ -70,6 +77,7 @@ impl Default for WorkerSettings {
             demonstration_episodes: 0,
             demonstration_updates: 0,
             steps_per_update: 0.0,
+            sim_nice: 10,
             max_episodes: 0,
             scenario: None,
         }
@@ -138,10 +146,20 @@ impl WorkerMetrics {
     }
 }
 
+/// Policy weights as they arrived, already unpacked into the network the policy runs.
+struct Received {
+    net: FastNet,
+    version: u64,
+    env_steps: u64,
+    learner_step: u64,
+    /// The message's header, for its age when applied.
+    header: Weights,
+}
+
 /// The newest policy weights received, waiting to be applied by the simulation thread.
 #[derive(Default)]
 struct Inbox {
-    weights: Mutex<Option<Weights>>,
+    weights: Mutex<Option<Received>>,
     /// Signalled on every arrival (a worker waiting for the imitation phase to end sleeps on it).
     arrived: Condvar,
 }
@@ -200,21 +218,41 @@ pub async fn run(
     let inbox = Arc::new(Inbox::default());
     let rejected = metrics.rejected.clone();
     let sink = inbox.clone();
+    // Weights are unpacked on Zenoh's thread, so the (lower-priority) simulation thread only
+    // swaps them in before its next decision.
+    let scratch = Mutex::new(Network::new(&cfg.agent.network, &candle_core::Device::Cpu, 0)?);
     let _weights = session
         .declare_subscriber(keys::weights_policy(&cfg.run))
         .callback(move |sample| {
             let bytes = sample.payload().to_bytes();
-            match proto::decode::<Weights>(&bytes) {
-                Ok(w) => {
-                    if let Ok(mut slot) = sink.weights.lock() {
-                        // Newer wins; an older one arriving late is dropped.
-                        if slot.as_ref().is_none_or(|old| w.version > old.version) {
-                            *slot = Some(w);
-                        }
-                        sink.arrived.notify_all();
-                    }
+            let mut w = match proto::decode::<Weights>(&bytes) {
+                Ok(w) => w,
+                Err(e) => return rejected.with_label_values(&["weights", e.reason()]).inc(),
+            };
+            // Newer wins; an older one arriving late is dropped unread.
+            let version = w.version;
+            let newer = |slot: &Option<Received>| slot.as_ref().is_none_or(|old| version > old.version);
+            if !sink.weights.lock().is_ok_and(|slot| newer(&slot)) {
+                return;
+            }
+            let unpacked = scratch.lock().map_err(|_| anyhow::anyhow!("poisoned")).and_then(|mut net| {
+                checkpoint::load_bytes(&mut net, &w.safetensors)?;
+                Ok(FastNet::from_network(&net)?)
+            });
+            let net = match unpacked {
+                Ok(net) => net,
+                Err(e) => {
+                    tracing::warn!(error = %e, "dropping weights that do not fit the network");
+                    return rejected.with_label_values(&["weights", "invalid"]).inc();
                 }
-                Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
+            };
+            w.safetensors = Vec::new();
+            let received = Received { net, version, env_steps: w.env_steps, learner_step: w.learner_step, header: w };
+            if let Ok(mut slot) = sink.weights.lock() {
+                if newer(&slot) {
+                    *slot = Some(received);
+                }
+                sink.arrived.notify_all();
             }
         })
         .await
@@ -229,20 +267,28 @@ pub async fn run(
     tracing::info!(worker = %cfg.id, run = %cfg.run, envs = cfg.settings.envs, demonstrator = cfg.settings.demonstrator, "worker started");
     let stop = Arc::new(AtomicBool::new(false));
     let stop_sim = stop.clone();
-    let sim = tokio::task::spawn_blocking(move || {
-        simulate(
-            &cfg,
-            &inbox,
-            &stop_sim,
-            &metrics,
-            &mut |batch: &[u8]| {
-                transitions.put(batch.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing transitions: {e}"))
-            },
-            &mut |summary: &[u8]| {
-                episodes.put(summary.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing an episode: {e}"))
-            },
-        )
-    });
+    // A thread of its own rather than tokio's blocking pool: its niceness must not outlive it
+    // on a pooled thread that later runs someone else's work (the learner's, in one process).
+    let (done, sim) = tokio::sync::oneshot::channel();
+    std::thread::Builder::new()
+        .name(format!("sim-{}", cfg.id))
+        .spawn(move || {
+            lower_thread_priority(cfg.settings.sim_nice);
+            let res = simulate(
+                &cfg,
+                &inbox,
+                &stop_sim,
+                &metrics,
+                &mut |batch: &[u8]| {
+                    transitions.put(batch.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing transitions: {e}"))
+                },
+                &mut |summary: &[u8]| {
+                    episodes.put(summary.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing an episode: {e}"))
+                },
+            );
+            let _ = done.send(res);
+        })
+        .context("starting the simulation thread")?;
     tokio::pin!(sim);
     tokio::select! {
         res = &mut sim => return res.context("the simulation thread panicked")?,
@@ -250,6 +296,25 @@ pub async fn run(
     }
     stop.store(true, Ordering::Relaxed);
     sim.await.context("the simulation thread panicked")?
+}
+
+/// Adds `nice` to the calling thread's niceness (Linux schedules threads, so this leaves the
+/// process's other threads alone).
+fn lower_thread_priority(nice: i32) {
+    #[cfg(target_os = "linux")]
+    if nice > 0 {
+        // SAFETY: plain syscalls on the calling thread's own id, no memory is passed.
+        let rc = unsafe {
+            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+            let now = libc::getpriority(libc::PRIO_PROCESS, tid);
+            libc::setpriority(libc::PRIO_PROCESS, tid, (now + nice).min(19))
+        };
+        if rc != 0 {
+            tracing::warn!(nice, error = %std::io::Error::last_os_error(), "could not lower the simulation thread's priority");
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = nice;
 }
 
 type Sink<'a> = &'a mut dyn FnMut(&[u8]) -> Result<()>;
@@ -268,7 +333,7 @@ fn simulate(
     let seed = mix(cfg.seed, &cfg.id);
     let device = candle_core::Device::Cpu;
     let layout = a.network.layout;
-    let mut scratch = Network::new(&a.network, &device, seed)?;
+    let scratch = Network::new(&a.network, &device, seed)?;
     let mut policy =
         ValuePolicy::from_network(layout.policy_name(), &scratch, a.actions.clone(), n, a.dqn.reward_scale)?;
     let demonstrates = |started: u64| cfg.settings.demonstrator || started < cfg.settings.demonstration_episodes;
@@ -323,23 +388,12 @@ fn simulate(
                 }
             }
             if let Some(w) = inbox.weights.lock().ok().and_then(|mut s| s.take()) {
-                match checkpoint::load_bytes(&mut scratch, &w.safetensors)
-                    .map_err(anyhow::Error::from)
-                    .and_then(|_| Ok(FastNet::from_network(&scratch)?))
-                {
-                    Ok(fast) => {
-                        policy.set_weights(&fast);
-                        version = w.version;
-                        global_steps = w.env_steps;
-                        learner_updates = learner_updates.max(w.learner_step);
-                        metrics.weights_version.set(version as i64);
-                        metrics.weights_latency_seconds.observe(w.age_seconds());
-                    }
-                    Err(e) => {
-                        tracing::warn!(error = %e, "dropping weights that do not fit the network");
-                        metrics.rejected.with_label_values(&["weights", "invalid"]).inc();
-                    }
-                }
+                policy.set_weights(&w.net);
+                version = w.version;
+                global_steps = w.env_steps;
+                learner_updates = learner_updates.max(w.learner_step);
+                metrics.weights_version.set(version as i64);
+                metrics.weights_latency_seconds.observe(w.header.age_seconds());
             }
             let epsilon = a.train.epsilon.at(global_steps);
             if batch.items.is_empty() {
