@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{metrics_addr, router_endpoint, wait_for, write_config, Procs, ZENOH_ALLOC_ABORT};
+use common::{metrics_addr, router_endpoint, wait_for, write_config, Procs};
 use socialstar_runtime::zenoh;
 use socialstar_runtime::ZenohArgs;
 use tokio::time::timeout;
@@ -164,23 +164,6 @@ async fn probe(sub: &zenoh::Session, allowed: &zenoh::Session, denied: &zenoh::S
 
 #[test]
 fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
-    // zenoh 1.10.2 sometimes aborts a process ("memory allocation of <pointer-sized> bytes
-    // failed") while the router refuses the strangers of step 2: a crash inside zenoh's
-    // TLS/auth path, reported in BENCHMARKS.md. Such a run is retried; any other failure, and
-    // the third such abort, fails the test.
-    for attempt in 1..=3 {
-        ZENOH_ALLOC_ABORT.store(false, std::sync::atomic::Ordering::SeqCst);
-        match std::panic::catch_unwind(secured_scenario) {
-            Ok(()) => return,
-            Err(_) if attempt < 3 && ZENOH_ALLOC_ABORT.load(std::sync::atomic::Ordering::SeqCst) => {
-                eprintln!("[secure test] attempt {attempt}: a service aborted inside zenoh (allocation failure); again")
-            }
-            Err(e) => std::panic::resume_unwind(e),
-        }
-    }
-}
-
-fn secured_scenario() {
     let t0 = Instant::now();
     let deadline = t0 + OVERALL;
     let tmp = tempfile::tempdir().unwrap();

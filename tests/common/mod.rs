@@ -10,7 +10,6 @@ use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::mpsc::{channel, Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -32,10 +31,6 @@ poll_ms = 20
 [cluster.worker]
 publish_batch = 16
 "#;
-
-/// Set when a failed test's process died of an allocation abort inside zenoh (see
-/// tests/secure.rs, which retries such a run).
-pub static ZENOH_ALLOC_ABORT: AtomicBool = AtomicBool::new(false);
 
 struct Proc {
     name: String,
@@ -60,9 +55,6 @@ impl Drop for Procs {
         if std::thread::panicking() {
             for p in &self.0 {
                 let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
-                if log.iter().any(|l| l.contains("memory allocation of")) {
-                    ZENOH_ALLOC_ABORT.store(true, Ordering::SeqCst);
-                }
                 eprintln!("----- last stderr lines of {} -----", p.name);
                 for l in &log[log.len().saturating_sub(30)..] {
                     eprintln!("  {l}");
