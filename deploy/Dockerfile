@@ -45,6 +45,8 @@ WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY proto/ proto/
 COPY services/ services/
+# vendor/: patched upstream crates wired in by [patch.crates-io] (vendor/README.md).
+COPY vendor/ vendor/
 COPY configs/ configs/
 RUN cargo build --release --locked --bin socialstar \
  && install -m 0755 target/release/socialstar /usr/local/bin/socialstar
