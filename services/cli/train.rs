@@ -104,7 +104,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         crate::train_cluster::run(&cfg, workers, out, &mut on_episode)?
     };
     bar.finish();
-    // The cluster keeps checkpoints along the way when asked (`cluster.learner.keep_every`):
+    // The cluster keeps checkpoints along the way (`cluster.learner.keep_every`, default 20 000):
     // choose among them on the validation set, as the single-process loop does.
     let kept = out.join("checkpoints").join("kept");
     let (chosen, validation) =

@@ -10,9 +10,9 @@
 //!
 //! `cargo bench -p socialstar-learner --bench broadcast [-- SECONDS [WORKERS [query|stream [STEPS_PER_UPDATE]]]]`
 //!
-//! STEPS_PER_UPDATE (default 0) is `cluster.worker.steps_per_update`: 0 leaves the workers
-//! unthrottled (the worst case: every simulation thread always runnable), 1 is how
-//! `socialstar train` runs them (one environment step per learner update).
+//! STEPS_PER_UPDATE is `cluster.worker.steps_per_update` (default: its default, 1, one
+//! environment step per learner update as `socialstar train` runs); 0 leaves the workers
+//! unthrottled, the worst case: every simulation thread always runnable.
 
 use anyhow::{Context, Result};
 use prometheus::core::Collector;
@@ -82,7 +82,12 @@ async fn main() -> Result<()> {
         Some("stream") => Sampling::Stream,
         Some(other) => anyhow::bail!("SAMPLING must be query or stream, not {other:?}"),
     };
-    let steps_per_update: f64 = args.next().map(|s| s.parse()).transpose().context("STEPS_PER_UPDATE")?.unwrap_or(0.0);
+    let steps_per_update: f64 = args
+        .next()
+        .map(|s| s.parse())
+        .transpose()
+        .context("STEPS_PER_UPDATE")?
+        .unwrap_or(WorkerSettings::default().steps_per_update);
     let router = socialstar_runtime::open_session(&ZenohArgs {
         mode: Some(Mode::Router),
         listen: vec!["tcp/127.0.0.1:0".into()],

@@ -38,7 +38,8 @@ pub struct LearnerSettings {
     pub checkpoint_every: u64,
     /// Also keep a copy of the checkpoint every this many updates in `checkpoint_dir/kept/`
     /// (`updates-N.safetensors` + `.json`; 0 = none), for validation-based selection after
-    /// training (`socialstar train` picks the best).
+    /// training (`socialstar train` picks the best; the values of successive checkpoints swing
+    /// by ±0.1 in validation success, so the last is rarely the best).
     pub keep_every: u64,
     /// Where checkpoints go (`latest.safetensors` + `.json`); resumed from on start.
     pub checkpoint_dir: PathBuf,
@@ -62,7 +63,7 @@ impl Default for LearnerSettings {
         Self {
             publish_every: 10,
             checkpoint_every: 5000,
-            keep_every: 0,
+            keep_every: 20_000,
             checkpoint_dir: PathBuf::from("runs/cluster/checkpoints"),
             prefetch: 8,
             sampling: Sampling::Query,

@@ -53,9 +53,10 @@ pub struct WorkerSettings {
     pub demonstration_updates: u64,
     /// Let the whole cluster take at most this many policy steps per learner update, counted
     /// from this worker's first policy step in the learner's global step count (so 1.0 is one
-    /// step per update however many workers run; 0 = unthrottled). Without it the workers
-    /// outrun the learner (~10 steps per update on 2 cores), and a budget in environment steps
-    /// buys few updates.
+    /// step per update however many workers run, Algorithm 1's ratio and the default; 0 =
+    /// unthrottled). Without it the workers outrun the learner (~10 steps per update on 2
+    /// cores), and a budget in environment steps buys few updates; 2 workers at one step per
+    /// update trained better in 13 minutes than at one per two (BENCHMARKS.md).
     pub steps_per_update: f64,
     /// Niceness added to the simulation thread (Linux; 0 = none). On shared cores the
     /// network threads that deliver weights, and in `socialstar train` the learner and the
@@ -76,7 +77,7 @@ impl Default for WorkerSettings {
             demonstrator: false,
             demonstration_episodes: 0,
             demonstration_updates: 0,
-            steps_per_update: 0.0,
+            steps_per_update: 1.0,
             sim_nice: 10,
             max_episodes: 0,
             scenario: None,
