@@ -52,9 +52,9 @@ pub struct WorkerSettings {
     /// at least the replay's minimum size, or the learner never starts.
     pub demonstration_updates: u64,
     /// Let the whole cluster take at most this many policy steps per learner update, counted
-    /// from this worker's first policy step in the learner's global step count (so 1.0 is one
-    /// step per update however many workers run, Algorithm 1's ratio and the default; 0 =
-    /// unthrottled). Without it the workers outrun the learner (~10 steps per update on 2
+    /// from the first learner update this worker hears of, in the learner's global step count
+    /// (so 1.0 is one step per update however many workers run, Algorithm 1's ratio and the
+    /// default; 0 = unthrottled). Without it the workers outrun the learner (~10 steps per update on 2
     /// cores), and a budget in environment steps buys few updates; 2 workers at one step per
     /// update trained better in 13 minutes than at one per two (BENCHMARKS.md).
     pub steps_per_update: f64,
@@ -360,7 +360,7 @@ fn simulate(
         });
     }
     let (mut version, mut global_steps, mut learner_updates) = (0u64, 0u64, 0u64);
-    // (global steps, learner updates) at this worker's first policy step.
+    // (global steps, learner updates) when this worker first heard of a learner update.
     let mut rl_origin: Option<(u64, u64)> = None;
     let mut batch = TransitionBatch { worker: cfg.id.clone(), policy_version: 0, epsilon: 1.0, items: Vec::new() };
     let (mut js, mut js_next, mut buf) = (JointState::default(), JointState::default(), Vec::new());
@@ -375,8 +375,10 @@ fn simulate(
                     wait_for_learner(inbox, stop, &mut learner_updates, |u| u >= need);
                 }
                 // At most `steps_per_update` policy steps per learner update (counted from the
-                // first policy step), so the workers cannot spend the step budget unlearned.
-                if cfg.settings.steps_per_update > 0.0 {
+                // first update this worker hears of), so the workers cannot spend the step
+                // budget unlearned. Not before: the learner starts only once the replay holds
+                // `min_size` transitions, which the workers must first deliver.
+                if cfg.settings.steps_per_update > 0.0 && learner_updates > 0 {
                     let (s0, u0) = *rl_origin.get_or_insert((global_steps, learner_updates));
                     let taken = global_steps.saturating_sub(s0) as f64;
                     let (ratio, slack) = (cfg.settings.steps_per_update, a.train.warmup.max(1) as f64);
