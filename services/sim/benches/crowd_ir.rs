@@ -17,7 +17,7 @@
 
 use socialstar_sim::crowd::orca::{OrcaParams, OrcaReplan};
 use socialstar_sim::crowd::sfm::SfmParams;
-use socialstar_sim::crowd::{Agent, Behavior, Crowd, CrowdModelKind, Human};
+use socialstar_sim::crowd::{Agent, Crowd, CrowdModelKind, Human};
 use socialstar_sim::env::{Env, EnvConfig};
 use socialstar_sim::obstacles::ObstacleSet;
 use socialstar_sim::policy::{AStarFollow, Policy};
@@ -88,19 +88,7 @@ fn warmed(model: &str, count: usize, wall: bool, replan: OrcaReplan) -> Case {
 
 /// `sim`'s `crowd_crossing` state: RVO2's circle crossing from rest, 40 decisions.
 fn crossing(n: usize, replan: OrcaReplan) -> Case {
-    let humans = (0..n)
-        .map(|i| {
-            let th = i as f64 * std::f64::consts::TAU / n as f64 + 0.01 * i as f64;
-            let p = Vec2::new(4.0 * th.cos(), 4.0 * th.sin());
-            Human {
-                agent: Agent { pos: p, vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 },
-                behavior: Behavior::Goal,
-                route: vec![-p],
-                next: 0,
-                group: None,
-            }
-        })
-        .collect();
+    let humans = Human::antipodal_circle(n, 4.0);
     let params = OrcaParams { replan, ..OrcaParams::default() };
     let crowd = Crowd::new(humans, CrowdModelKind::Orca, SfmParams::default(), params, &ObstacleSet::default(), false);
     let robot = Agent { pos: Vec2::new(100.0, 100.0), vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 };

@@ -4,7 +4,7 @@
 use criterion::{criterion_group, criterion_main, BatchSize, Bencher, BenchmarkId, Criterion};
 use socialstar_sim::crowd::orca::{OrcaParams, OrcaReplan};
 use socialstar_sim::crowd::sfm::SfmParams;
-use socialstar_sim::crowd::{Agent, Behavior, Crowd, CrowdModelKind, Human};
+use socialstar_sim::crowd::{Agent, Crowd, CrowdModelKind, Human};
 use socialstar_sim::env::{Env, EnvConfig};
 use socialstar_sim::grid::{astar, DistanceField, OccupancyGrid};
 use socialstar_sim::obstacles::ObstacleSet;
@@ -128,19 +128,7 @@ fn crowd_step(c: &mut Criterion) {
 /// agents on a circle of 4 m (angle i·2π/n + 0.01 i) walking to the antipodes from rest, 40
 /// decisions of 0.25 s. All `n` are pedestrians here (RVO2's n includes the robot as an agent).
 fn rvo2_crossing(n: usize, replan: OrcaReplan) -> Crowd {
-    let humans = (0..n)
-        .map(|i| {
-            let th = i as f64 * std::f64::consts::TAU / n as f64 + 0.01 * i as f64;
-            let p = Vec2::new(4.0 * th.cos(), 4.0 * th.sin());
-            Human {
-                agent: Agent { pos: p, vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 },
-                behavior: Behavior::Goal,
-                route: vec![-p],
-                next: 0,
-                group: None,
-            }
-        })
-        .collect();
+    let humans = Human::antipodal_circle(n, 4.0);
     let params = OrcaParams { replan, ..OrcaParams::default() };
     Crowd::new(humans, CrowdModelKind::Orca, SfmParams::default(), params, &ObstacleSet::default(), false)
 }

@@ -150,10 +150,7 @@ impl WorkerMetrics {
 /// Policy weights as they arrived, already unpacked into the network the policy runs.
 struct Received {
     net: FastNet,
-    version: u64,
-    env_steps: u64,
-    learner_step: u64,
-    /// The message's header, for its age when applied.
+    /// The message without its safetensors bytes (version, step counts, publication time).
     header: Weights,
 }
 
@@ -232,7 +229,7 @@ pub async fn run(
             };
             // Newer wins; an older one arriving late is dropped unread.
             let version = w.version;
-            let newer = |slot: &Option<Received>| slot.as_ref().is_none_or(|old| version > old.version);
+            let newer = |slot: &Option<Received>| slot.as_ref().is_none_or(|old| version > old.header.version);
             if !sink.weights.lock().is_ok_and(|slot| newer(&slot)) {
                 return;
             }
@@ -248,7 +245,7 @@ pub async fn run(
                 }
             };
             w.safetensors = Vec::new();
-            let received = Received { net, version, env_steps: w.env_steps, learner_step: w.learner_step, header: w };
+            let received = Received { net, header: w };
             if let Ok(mut slot) = sink.weights.lock() {
                 if newer(&slot) {
                     *slot = Some(received);
@@ -392,9 +389,9 @@ fn simulate(
             }
             if let Some(w) = inbox.weights.lock().ok().and_then(|mut s| s.take()) {
                 policy.set_weights(&w.net);
-                version = w.version;
-                global_steps = w.env_steps;
-                learner_updates = learner_updates.max(w.learner_step);
+                version = w.header.version;
+                global_steps = w.header.env_steps;
+                learner_updates = learner_updates.max(w.header.learner_step);
                 metrics.weights_version.set(version as i64);
                 metrics.weights_latency_seconds.observe(w.header.age_seconds());
             }
@@ -493,7 +490,7 @@ fn wait_for_learner(inbox: &Inbox, stop: &AtomicBool, updates: &mut u64, ready: 
     while !ready(*updates) && !stop.load(Ordering::Relaxed) {
         let Ok(guard) = inbox.weights.lock() else { return };
         if let Some(w) = guard.as_ref() {
-            *updates = (*updates).max(w.learner_step);
+            *updates = (*updates).max(w.header.learner_step);
             if ready(*updates) {
                 return;
             }

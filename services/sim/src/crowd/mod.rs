@@ -66,6 +66,24 @@ pub struct Human {
 }
 
 impl Human {
+    /// `n` pedestrians from rest on a circle of `radius` (angle i·2π/n + 0.01·i), each walking to
+    /// its antipode: RVO2's circle benchmark, the crowd tests' and the benches' dense crossing.
+    pub fn antipodal_circle(n: usize, radius: f64) -> Vec<Human> {
+        (0..n)
+            .map(|i| {
+                let th = std::f64::consts::TAU * i as f64 / n as f64 + 0.01 * i as f64;
+                let p = Vec2::new(th.cos(), th.sin()) * radius;
+                Human {
+                    agent: Agent { pos: p, vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 },
+                    behavior: Behavior::Goal,
+                    route: vec![-p],
+                    next: 0,
+                    group: None,
+                }
+            })
+            .collect()
+    }
+
     /// Distance at which a waypoint counts as reached (m). The final goal of a `Goal` walker
     /// must be reached more closely, so it ends up standing on it.
     fn waypoint_tolerance(&self) -> f64 {
@@ -259,23 +277,6 @@ mod tests {
 
     const DT: f64 = 0.25;
 
-    /// `n` pedestrians on a circle of `radius` walking to the antipodes.
-    fn circle(n: usize, radius: f64) -> Vec<Human> {
-        (0..n)
-            .map(|i| {
-                let th = std::f64::consts::TAU * i as f64 / n as f64 + 0.01 * i as f64;
-                let p = Vec2::new(th.cos(), th.sin()) * radius;
-                Human {
-                    agent: Agent { pos: p, vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 },
-                    behavior: Behavior::Goal,
-                    route: vec![-p],
-                    next: 0,
-                    group: None,
-                }
-            })
-            .collect()
-    }
-
     fn orca_crowd(humans: Vec<Human>, replan: OrcaReplan) -> Crowd {
         let params = OrcaParams { replan, ..OrcaParams::default() };
         Crowd::new(humans, CrowdModelKind::Orca, SfmParams::default(), params, &ObstacleSet::default(), false)
@@ -302,7 +303,7 @@ mod tests {
     #[test]
     fn a_feasible_orca_step_is_one_rvo2_step_with_a_linear_trace() {
         // Five people far apart on a circle of 4 m: every program is feasible from the start.
-        let mut crowd = orca_crowd(circle(5, 4.0), OrcaReplan::WhenInfeasible);
+        let mut crowd = orca_crowd(Human::antipodal_circle(5, 4.0), OrcaReplan::WhenInfeasible);
         for _ in 0..4 {
             let expected = one_rvo2_step(crowd.humans(), DT);
             let start = positions(&crowd);
@@ -319,7 +320,7 @@ mod tests {
     fn an_infeasible_orca_step_is_taken_in_sub_steps_as_every_substep_takes_it() {
         // Twenty people on a circle of 1.2 m are nearly in contact: someone's program is
         // infeasible, so ORCA's guarantee does not hold for the step.
-        let humans = circle(20, 1.2);
+        let humans = Human::antipodal_circle(20, 1.2);
         let mut adaptive = orca_crowd(humans.clone(), OrcaReplan::WhenInfeasible);
         let mut fine = orca_crowd(humans, OrcaReplan::EverySubstep);
         adaptive.step(DT, &robot(), &ObstacleSet::default());
@@ -334,17 +335,17 @@ mod tests {
 
     #[test]
     fn replan_modes_take_the_documented_number_of_sub_steps() {
-        let mut every_step = orca_crowd(circle(20, 1.2), OrcaReplan::EveryStep);
+        let mut every_step = orca_crowd(Human::antipodal_circle(20, 1.2), OrcaReplan::EveryStep);
         let expected = one_rvo2_step(every_step.humans(), DT);
         every_step.step(DT, &robot(), &ObstacleSet::default());
         assert_eq!(every_step.substeps(), 1);
         assert_eq!(positions(&every_step), expected);
-        let mut every_substep = orca_crowd(circle(5, 4.0), OrcaReplan::EverySubstep);
+        let mut every_substep = orca_crowd(Human::antipodal_circle(5, 4.0), OrcaReplan::EverySubstep);
         every_substep.step(DT, &robot(), &ObstacleSet::default());
         assert_eq!(every_substep.substeps(), 5);
         // The social force always integrates in sub-steps.
         let mut sfm = Crowd::new(
-            circle(5, 4.0),
+            Human::antipodal_circle(5, 4.0),
             CrowdModelKind::Sfm,
             SfmParams::default(),
             OrcaParams::default(),
