@@ -42,6 +42,10 @@ pub struct DqnConfig {
     pub timeout_terminal: bool,
     /// Clip each gradient step's global norm (0 = off).
     pub grad_clip: f64,
+    /// τ of a Polyak average of the online weights (θ̄ += τ(θ − θ̄) after each update), which
+    /// validation and checkpoints use; 0 = off (they use θ). Not in the paper: the greedy
+    /// lookahead decides on value differences of ~1 % that the last updates' noise can flip.
+    pub polyak: f64,
 }
 
 impl Default for DqnConfig {
@@ -55,6 +59,7 @@ impl Default for DqnConfig {
             reward_scale: 1.0,
             timeout_terminal: true,
             grad_clip: 0.0,
+            polyak: 0.0,
         }
     }
 }
@@ -79,6 +84,9 @@ impl DqnConfig {
         }
         if !(self.grad_clip.is_finite() && self.grad_clip >= 0.0) {
             return Err(format!("`dqn.grad_clip` must be ≥ 0, got {}", self.grad_clip));
+        }
+        if !(0.0..=1.0).contains(&self.polyak) {
+            return Err(format!("`dqn.polyak` must be in [0, 1], got {}", self.polyak));
         }
         Ok(())
     }

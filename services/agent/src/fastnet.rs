@@ -689,6 +689,8 @@ pub struct TrainerConfig {
     pub reward_scale: f64,
     /// Updates between target resets; 0 = only by [`FastTrainer::sync_target`].
     pub target_update: u64,
+    /// τ of the Polyak average ([`FastTrainer::averaged`]); 0 = none.
+    pub polyak: f64,
 }
 
 impl From<&DqnConfig> for TrainerConfig {
@@ -699,6 +701,7 @@ impl From<&DqnConfig> for TrainerConfig {
             grad_clip: c.grad_clip,
             reward_scale: c.reward_scale,
             target_update: c.target_update,
+            polyak: c.polyak,
         }
     }
 }
@@ -710,6 +713,8 @@ pub struct FastTrainer {
     pub cfg: TrainerConfig,
     online: FastNet,
     target: FastNet,
+    /// The Polyak average of `online` (when `cfg.polyak` > 0).
+    averaged: Option<FastNet>,
     grads: Vec<f32>,
     m: Vec<f32>,
     v: Vec<f32>,
@@ -731,10 +736,12 @@ impl FastTrainer {
 
     fn with_target(online: FastNet, target: FastNet, cfg: TrainerConfig) -> Self {
         let n = online.params.len();
+        let averaged = (cfg.polyak > 0.0).then(|| online.clone());
         Self {
             cfg,
             online,
             target,
+            averaged,
             grads: vec![0.0; n],
             m: vec![0.0; n],
             v: vec![0.0; n],
@@ -773,12 +780,21 @@ impl FastTrainer {
         &self.target
     }
 
-    /// Replaces the online weights (same architecture), e.g. after loading a checkpoint.
+    /// The weights to judge and keep: the Polyak average when it is on, else the online ones.
+    pub fn averaged(&self) -> &FastNet {
+        self.averaged.as_ref().unwrap_or(&self.online)
+    }
+
+    /// Replaces the online weights (same architecture), e.g. after loading a checkpoint; the
+    /// average restarts from them.
     pub fn set_online(&mut self, net: &FastNet) -> Result<()> {
         if net.layers != self.online.layers {
             return Err(Error::Msg("fastnet: set_online with a different architecture".into()));
         }
         self.online.copy_from(net);
+        if let Some(avg) = self.averaged.as_mut() {
+            avg.copy_from(net);
+        }
         Ok(())
     }
 
@@ -860,6 +876,10 @@ impl FastTrainer {
             }
         }
         self.adam_step();
+        if let Some(avg) = self.averaged.as_mut() {
+            let tau = self.cfg.polyak as f32;
+            avg.params.iter_mut().zip(&self.online.params).for_each(|(a, t)| *a += tau * (t - *a));
+        }
         self.updates += 1;
         if self.cfg.target_update > 0 && self.updates % self.cfg.target_update == 0 {
             self.sync_target();

@@ -28,6 +28,11 @@ pub struct ProceduralConfig {
     pub obstacle_share: f64,
     /// Share of the CrowdNav circle crossing layout (robot across a 4 m circle of people).
     pub circle_share: f64,
+    /// Share of short runs: the goal 1–3.5 m away, any heading, people often standing near it.
+    /// A crossing leaves the robot in such states (turned away to let someone pass, its goal a
+    /// metre off, people standing at their own goals), and without them in the mix the network's
+    /// value there is flat in the heading, so the robot dithers in place until it times out.
+    pub short_share: f64,
     /// Largest observation noise std (m, m/s); each scenario draws from [0, this].
     pub max_noise: f64,
 }
@@ -41,6 +46,7 @@ impl Default for ProceduralConfig {
             orca_share: 0.3,
             obstacle_share: 0.5,
             circle_share: 0.35,
+            short_share: 0.3,
             max_noise: 0.1,
         }
     }
@@ -61,6 +67,7 @@ impl ProceduralConfig {
             ("orca_share", self.orca_share),
             ("obstacle_share", self.obstacle_share),
             ("circle_share", self.circle_share),
+            ("short_share", self.short_share),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("`procedural.{k}` must be in [0, 1], got {v}"));
@@ -171,10 +178,16 @@ fn try_sample(cfg: &ProceduralConfig, rng: &mut impl Rng) -> Result<Scenario, St
     let v_pref = rng.random_range(cfg.v_pref[0]..=cfg.v_pref[1]);
     let kinematics = if rng.random_bool(cfg.holonomic_share) { Kinematics::Holonomic } else { Kinematics::Unicycle };
     let circle = rng.random_bool(cfg.circle_share);
+    let short = !circle && rng.random_bool(cfg.short_share);
     let (start, goal) = if circle {
         let a = rng.random_range(0.0..TAU);
         let r = 4.0;
         ([r * a.cos(), r * a.sin()], [-r * a.cos(), -r * a.sin()])
+    } else if short {
+        // Started within 2.5 m of the centre, so the goal stays 1 m inside the map.
+        let start = point(rng, HALF - 2.5);
+        let (a, d) = (rng.random_range(0.0..TAU), rng.random_range(1.0..3.5));
+        (start, [start[0] + d * a.cos(), start[1] + d * a.sin()])
     } else {
         let start = point(rng, 1.0);
         let mut goal = point(rng, 1.0);
@@ -184,12 +197,12 @@ fn try_sample(cfg: &ProceduralConfig, rng: &mut impl Rng) -> Result<Scenario, St
         (start, goal)
     };
     let facing = (goal[1] - start[1]).atan2(goal[0] - start[0]);
-    let heading = if rng.random_bool(0.5) { facing } else { rng.random_range(-PI..PI) };
+    let heading = if !short && rng.random_bool(0.5) { facing } else { rng.random_range(-PI..PI) };
     let obstacles = if rng.random_bool(cfg.obstacle_share) { obstacles(rng, start, goal) } else { Vec::new() };
     let count = rng.random_range(0..=cfg.max_humans);
     let model = if rng.random_bool(cfg.orca_share) { CrowdModelKind::Orca } else { CrowdModelKind::Sfm };
     let mut humans = Vec::new();
-    let generator = if circle || rng.random_bool(0.3) {
+    let generator = if circle || (!short && rng.random_bool(0.3)) {
         let kind =
             if circle || rng.random_bool(0.6) { GeneratorKind::CircleCrossing } else { GeneratorKind::SquareCrossing };
         Some(GeneratorSpec {
@@ -202,8 +215,19 @@ fn try_sample(cfg: &ProceduralConfig, rng: &mut impl Rng) -> Result<Scenario, St
         })
     } else {
         for _ in 0..count {
-            let s = point(rng, 0.5);
-            let behavior = if rng.random_bool(0.15) { Behavior::Static } else { Behavior::Goal };
+            // In a short run, some people stand just beyond the robot's goal (or walk there and
+            // stay), so that reaching it means passing them.
+            let near_goal = short && rng.random_bool(0.4);
+            let s = if near_goal {
+                let (a, d) = (rng.random_range(0.0..TAU), rng.random_range(0.9..2.0));
+                [goal[0] + d * a.cos(), goal[1] + d * a.sin()]
+            } else {
+                point(rng, 0.5)
+            };
+            if near_goal && dist(s, start) < 1.0 {
+                continue; // not on the robot
+            }
+            let behavior = if near_goal || rng.random_bool(0.15) { Behavior::Static } else { Behavior::Goal };
             humans.push(HumanSpec {
                 start: s,
                 goal: Some(point(rng, 0.5)),
@@ -259,7 +283,7 @@ mod tests {
     fn the_mix_covers_walls_crowds_and_both_robots() {
         let cfg = ProceduralConfig::default();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let (mut walls, mut holo, mut orca, mut empty) = (0, 0, 0, 0);
+        let (mut walls, mut holo, mut orca, mut empty, mut short) = (0, 0, 0, 0, 0);
         for _ in 0..300 {
             let s = sample(&cfg, &mut rng);
             walls += usize::from(!s.obstacles.is_empty());
@@ -267,8 +291,14 @@ mod tests {
             orca += usize::from(s.spec.crowd.model == CrowdModelKind::Orca);
             let n = s.spec.crowd.humans.len() + s.spec.crowd.generator.as_ref().map_or(0, |g| g.count);
             empty += usize::from(n == 0);
+            let [sx, sy] = s.spec.robot.start;
+            let [gx, gy] = s.spec.robot.goal;
+            short += usize::from((gx - sx).hypot(gy - sy) < 3.5);
             assert!(n <= cfg.max_humans);
         }
-        assert!(walls > 100 && holo > 30 && orca > 50 && empty > 5, "{walls} {holo} {orca} {empty}");
+        assert!(
+            walls > 100 && holo > 30 && orca > 50 && empty > 5 && short > 25,
+            "{walls} {holo} {orca} {empty} {short}"
+        );
     }
 }

@@ -342,13 +342,8 @@ pub fn train(
             evaluation,
         };
     let mut episodes = 0u64;
+    // The budget is checked after each episode, so the last one is validated before the stop.
     while episodes < t.episodes {
-        if t.max_wall_time_s > 0.0 && started.elapsed().as_secs_f64() > t.max_wall_time_s {
-            break;
-        }
-        if t.max_env_steps > 0 && env_steps >= t.max_env_steps {
-            break;
-        }
         let mut procedural_env;
         let env: &mut Env = match fixed_env.as_mut() {
             Some(e) => e,
@@ -412,22 +407,29 @@ pub fn train(
             log.serialize(row).map_err(|e| TrainError::Log { path: log_path.clone(), message: e.to_string() })?;
             log.flush().map_err(|e| TrainError::Log { path: log_path.clone(), message: e.to_string() })?;
         }
-        let validate_now = (t.validate_every > 0 && episodes % t.validate_every == 0) || episodes == t.episodes;
+        let out_of_budget = (t.max_wall_time_s > 0.0 && started.elapsed().as_secs_f64() > t.max_wall_time_s)
+            || (t.max_env_steps > 0 && env_steps >= t.max_env_steps);
+        let validate_now =
+            (t.validate_every > 0 && episodes % t.validate_every == 0) || episodes == t.episodes || out_of_budget;
         if validate_now && learner.updates() > 0 {
-            policy.set_weights(learner.online());
+            policy.set_weights(learner.averaged());
             let v = validation.run(&mut policy)?;
+            policy.set_weights(learner.online());
             if best.as_ref().is_none_or(|(b, _)| v.score() > b.score()) {
                 let path = out_dir.join("best.safetensors");
-                learner.online().write_into(&save_net)?;
+                learner.averaged().write_into(&save_net)?;
                 let rec = record(&learner, episodes, env_steps, serde_json::json!({ "validation": v }));
                 checkpoint::save(&path, &save_net, &rec)?;
                 best = Some((v, path));
             }
         }
+        if out_of_budget {
+            break;
+        }
     }
     log.flush().map_err(|e| TrainError::Log { path: log_path.clone(), message: e.to_string() })?;
     let final_path = out_dir.join("final.safetensors");
-    learner.online().write_into(&save_net)?;
+    learner.averaged().write_into(&save_net)?;
     checkpoint::save(&final_path, &save_net, &record(&learner, episodes, env_steps, serde_json::Value::Null))?;
     Ok(TrainSummary {
         episodes,

@@ -6,7 +6,7 @@ use candle_core::{Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use socialstar_agent::dqn::{DqnConfig, Learner, Loss, Network};
-use socialstar_agent::fastnet::{FastNet, FastTrainer, Workspace};
+use socialstar_agent::fastnet::{FastNet, FastTrainer, TrainerConfig, Workspace};
 use socialstar_agent::features::StateBatch;
 use socialstar_agent::model::NetworkConfig;
 use socialstar_agent::replay::TransitionBatch;
@@ -275,4 +275,29 @@ fn weights_round_trip_exactly() {
     let fast = FastNet::from_network(&Network::new(&NetworkConfig::default(), &Device::Cpu, 1).unwrap()).unwrap();
     let small = Network::new(&configs()[1], &Device::Cpu, 1).unwrap();
     assert!(fast.write_into(&small).is_err());
+}
+
+#[test]
+fn polyak_average_follows_the_online_weights_by_tau() {
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    let cfg = NetworkConfig::default();
+    let start = FastNet::from_network(&Network::new(&cfg, &Device::Cpu, 3).unwrap()).unwrap();
+    let dqn = DqnConfig { polyak: 0.25, ..DqnConfig::default() };
+    let mut trainer = FastTrainer::new(start.clone(), TrainerConfig::from(&dqn));
+    let mut off = FastTrainer::new(start.clone(), TrainerConfig::from(&DqnConfig::default()));
+    let batch = transitions(16, 7, &mut rng);
+    let mut want = start.params().to_vec();
+    for _ in 0..3 {
+        trainer.update(&batch).unwrap();
+        off.update(&batch).unwrap();
+        // θ̄ ← θ̄ + τ(θ − θ̄), in f32 as the trainer does it.
+        want.iter_mut().zip(trainer.online().params()).for_each(|(a, t)| *a += 0.25 * (t - *a));
+    }
+    assert_eq!(trainer.averaged().params(), &want[..]);
+    // The average lags: it is neither the start nor the online weights.
+    assert!(max_diff(trainer.averaged().params(), trainer.online().params()) > 1e-6);
+    assert!(max_diff(trainer.averaged().params(), start.params()) > 1e-6);
+    // Off (τ = 0), the weights judged are the online ones, and the updates are unchanged.
+    assert_eq!(off.averaged().params(), off.online().params());
+    assert_eq!(off.online().params(), trainer.online().params());
 }

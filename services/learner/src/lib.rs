@@ -342,8 +342,9 @@ fn train_loop(
             proto::encode_into(&Weights::new(kind, version, learner.updates(), env_steps, bytes), buf);
             publish(kind, buf)
         };
+    // Checkpoints hold the Polyak average when it is on (what validation selects among).
     let save = |learner: &FastTrainer, env_steps: u64| -> Result<()> {
-        learner.online().write_into(&save_net)?;
+        learner.averaged().write_into(&save_net)?;
         let record = CheckpointRecord {
             policy: a.network.layout.policy_name().into(),
             network: a.network.clone(),
