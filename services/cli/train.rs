@@ -48,13 +48,19 @@ pub struct TrainArgs {
     single_process: bool,
 }
 
-/// The commit the binary runs from, if this is a git checkout.
+/// The commit the binary runs from, if this is a git checkout, with `-dirty` when tracked files
+/// differ from it (a model trained from uncommitted code must not claim a commit).
 pub fn git_commit() -> Option<String> {
     if let Ok(c) = std::env::var("SOCIALSTAR_GIT_COMMIT") {
         return Some(c);
     }
-    let out = std::process::Command::new("git").args(["rev-parse", "HEAD"]).output().ok()?;
-    out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    let git = |args: &[&str]| {
+        let out = std::process::Command::new("git").args(args).output().ok()?;
+        out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    };
+    let head = git(&["rev-parse", "HEAD"])?;
+    let dirty = git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
+    Some(if dirty { format!("{head}-dirty") } else { head })
 }
 
 pub fn run(args: TrainArgs) -> Result<()> {
