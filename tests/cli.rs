@@ -161,3 +161,50 @@ fn the_shipped_model_is_used_without_a_checkpoint() {
     assert_eq!(m["policy"], "social-astar");
     assert_eq!(m["success_rate"], 1.0, "the shipped model passes the wall of scenario 4: {m}");
 }
+
+/// The README's main command, the whole cluster in one process, for a few seconds: it keeps
+/// checkpoints, validates every one of them (on one thread per core) and the last, reports each
+/// in file order, and writes the chosen model, the log, Fig. 4 and the final evaluation.
+#[test]
+fn train_runs_the_cluster_and_chooses_a_kept_checkpoint() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = dir.path().join("quick.toml");
+    let default = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/default.toml")).unwrap();
+    // Small validation set and frequent kept checkpoints, so a 20-second run has several.
+    let quick = default
+        .replace("validation_scenarios = 60", "validation_scenarios = 4")
+        .replace("validation_episodes = 50", "validation_episodes = 3")
+        .replace("warmup = 1000", "warmup = 200");
+    assert_ne!(quick, default, "configs/default.toml changed: update this test's replacements");
+    std::fs::write(&config, format!("{quick}\n[cluster.learner]\nkeep_every = 500\n")).unwrap();
+    let out = dir.path().join("run");
+    let o = socialstar(&[
+        "train",
+        "--config",
+        config.to_str().unwrap(),
+        "--max-minutes",
+        "0.33",
+        "--eval-episodes",
+        "5",
+        "--workers",
+        "2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = stderr(&o);
+    assert!(o.status.success(), "{err}");
+    let validated: Vec<&str> = err.lines().filter(|l| l.starts_with("validation ")).collect();
+    assert!(validated.len() >= 3, "expected ≥ 2 kept checkpoints and the last one validated:\n{err}");
+    assert!(validated.last().unwrap().contains("latest.safetensors"), "{err}");
+    let kept: Vec<&str> = validated.iter().filter(|l| l.contains("/kept/")).copied().collect();
+    let mut sorted = kept.clone();
+    sorted.sort();
+    assert_eq!(kept, sorted, "validation lines out of file order");
+    for f in ["model.safetensors", "model.json", "train_log.csv", "reward_curve.svg", "eval/metrics.json"] {
+        assert!(out.join(f).is_file(), "{f} missing:\n{err}");
+    }
+    let record: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
+    assert_eq!(record["evaluation"]["circle_crossing"]["episodes"], 5);
+    assert!(record["evaluation"]["validation"]["episodes"].as_u64().unwrap() > 0, "{record}");
+}

@@ -140,7 +140,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
 }
 
 /// The best of the kept checkpoints in `dir` and `last` by validation score (held-out seeds and
-/// scenarios, `agent.train.validation_*`), with its scores.
+/// scenarios, `agent.train.validation_*`), with its scores. The checkpoints are validated on one
+/// thread per core (training has ended, so the cores are free); the choice is the same as one
+/// thread's: the first of the highest score in file order.
 fn select_on_validation(dir: &Path, last: PathBuf, cfg: &Config) -> Result<(PathBuf, Option<Validation>)> {
     let mut candidates: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("cannot read {}", dir.display()))?
@@ -150,23 +152,41 @@ fn select_on_validation(dir: &Path, last: PathBuf, cfg: &Config) -> Result<(Path
     candidates.sort();
     candidates.push(last);
     let name = cfg.agent.network.layout.policy_name();
-    let mut set = ValidationSet::new(&cfg.agent, &cfg.env)?;
-    let mut best: Option<(PathBuf, Validation)> = None;
-    for path in candidates {
-        let mut policy = load_learned(name, &path, cfg)?;
-        let v = set.run(&mut policy)?;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(candidates.len());
+    let validate = |k: usize| -> Result<Vec<(usize, Validation)>> {
+        let mut set = ValidationSet::new(&cfg.agent, &cfg.env)?;
+        let mut out = Vec::new();
+        for i in (k..candidates.len()).step_by(threads) {
+            let mut policy = load_learned(name, &candidates[i], cfg)?;
+            out.push((i, set.run(&mut policy)?));
+        }
+        Ok(out)
+    };
+    let mut scored: Vec<(usize, Validation)> = std::thread::scope(|s| {
+        let handles: Vec<_> = (0..threads).map(|k| s.spawn(move || validate(k))).collect();
+        handles.into_iter().map(|h| h.join().map_err(|_| anyhow::anyhow!("a validation thread panicked"))?).try_fold(
+            Vec::new(),
+            |mut all, part| {
+                all.extend(part?);
+                Ok::<_, anyhow::Error>(all)
+            },
+        )
+    })?;
+    scored.sort_by_key(|(i, _)| *i);
+    let mut best: Option<(usize, Validation)> = None;
+    for (i, v) in scored {
         eprintln!(
             "validation {}: success {:.3}, collision {:.3}, score {:.3}",
-            path.display(),
+            candidates[i].display(),
             v.success_rate,
             v.collision_rate,
             v.score()
         );
         if best.as_ref().is_none_or(|(_, b)| v.score() > b.score()) {
-            best = Some((path, v));
+            best = Some((i, v));
         }
     }
-    best.map(|(p, v)| (p, Some(v))).context("no checkpoint to validate")
+    best.map(|(i, v)| (candidates[i].clone(), Some(v))).context("no checkpoint to validate")
 }
 
 /// Evaluates a checkpoint on circle_crossing's test seeds and writes metrics.json there.
