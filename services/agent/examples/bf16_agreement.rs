@@ -14,7 +14,7 @@ use candle_core::{DType, Device, Result, Tensor, D};
 use socialstar_agent::features::StateBatch;
 use socialstar_agent::model::{masked_softmax, Mlp, ValueNet};
 use socialstar_agent::{checkpoint, registry};
-use socialstar_sim::env::{Env, EnvConfig};
+use socialstar_sim::env::Env;
 use socialstar_sim::policy::Policy;
 use socialstar_sim::scenario::Scenario;
 
@@ -65,22 +65,29 @@ fn values_bf16(net: &ValueNet, batch: &StateBatch) -> Result<Vec<f32>> {
     mlp(&net.head, &joint)?.squeeze(D::Minus1)?.to_vec1()
 }
 
-fn main() -> std::result::Result<(), Box<dyn std::error::Error>> {
+fn main() {
+    // Display, not Debug: the message names the file and what is wrong with it.
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [path, scenario, episodes] = args.as_slice() else {
         return Err("usage: bf16_agreement CHECKPOINT SCENARIO EPISODES".into());
     };
     let episodes: u64 = episodes.parse().map_err(|e| format!("EPISODES `{episodes}`: {e}"))?;
-    let (network, record) = checkpoint::load(path.as_ref(), &Device::Cpu)?;
-    let env_cfg: EnvConfig = serde_json::from_value(record.config["env"].clone())?;
-    let scale = record.config["agent"]["dqn"]["reward_scale"].as_f64().ok_or("the record has no reward_scale")?;
-    let mut policy = registry::load_learned(&record.policy, path.as_ref(), &env_cfg, scale)?;
+    let (network, _) = checkpoint::load(path.as_ref(), &Device::Cpu)?;
+    let (mut policy, env_cfg) = registry::load_as_trained(path.as_ref())?;
+    let scale = policy.reward_scale();
     let mut env = Env::new(Scenario::load(scenario)?, env_cfg)?;
     let (mut decisions, mut bf16_differs, mut f32_differs, mut max_dv) = (0u64, 0u64, 0u64, 0f32);
     for seed in 0..episodes {
         env.reset(seed)?;
         policy.reset(seed, env.world());
-        let discount = env.world().step_discount();
+        let discount = policy.step_discount(env.world());
         loop {
             let obs = env.observation().clone();
             let (chosen, action) = policy.select(&obs, env.world());

@@ -1,47 +1,48 @@
 //! Prints, step by step, what a learned Social A\* policy weighed: the robot's pose, d_g, θ to
 //! the local goal, the chosen action and the best four lookahead scores R·scale + γ_s·V(J')
 //! beside standing still. The way to see why a robot dithers or freezes (it shows which value
-//! differences decided); the environment constants come from the checkpoint's own record.
+//! differences decided); the environment constants come from the checkpoint's own record
+//! ([`registry::load_as_trained`]).
 //!
 //! ```sh
 //! cargo run --release -p socialstar-agent --example lookahead_trace -- \
 //!     configs/models/social-astar.safetensors circle_crossing 23 [FIRST_STEP]
 //! ```
 
-use candle_core::Device;
-use socialstar_agent::{checkpoint, registry};
-use socialstar_sim::env::{Env, EnvConfig, Outcome};
+use socialstar_agent::registry;
+use socialstar_sim::env::Env;
 use socialstar_sim::policy::Policy;
 use socialstar_sim::scenario::Scenario;
 
-fn main() -> Result<(), Box<dyn std::error::Error>> {
+fn main() {
+    // Display, not Debug: the message names the file and what is wrong with it.
+    if let Err(e) = run() {
+        eprintln!("error: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [path, scenario, seed, rest @ ..] = args.as_slice() else {
         return Err("usage: lookahead_trace CHECKPOINT SCENARIO SEED [FIRST_STEP]".into());
     };
     let seed: u64 = seed.parse().map_err(|e| format!("SEED `{seed}`: {e}"))?;
     let first: usize = rest.first().map_or(Ok(0), |s| s.parse()).map_err(|e| format!("FIRST_STEP: {e}"))?;
-    let (_, record) = checkpoint::load(path.as_ref(), &Device::Cpu)?;
-    let env_cfg: EnvConfig = serde_json::from_value(record.config["env"].clone())
-        .map_err(|e| format!("{path}: the record's `config.env`: {e}"))?;
-    let scale = record.config["agent"]["dqn"]["reward_scale"].as_f64().ok_or("the record has no reward_scale")?;
-    let mut policy = registry::load_learned(&record.policy, path.as_ref(), &env_cfg, scale)?;
+    let (mut policy, env_cfg) = registry::load_as_trained(path.as_ref())?;
     let mut env = Env::new(Scenario::load(scenario)?, env_cfg)?;
     env.reset(seed)?;
     policy.reset(seed, env.world());
-    let discount = env.world().step_discount();
+    let discount = policy.step_discount(env.world());
     loop {
         let obs = env.observation().clone();
         let (chosen, action) = policy.select(&obs, env.world());
         if env.steps() >= first {
-            let la = policy.last_lookahead();
-            let (batch, rewards, outcomes) = (la.batch.clone(), la.rewards().to_vec(), la.outcomes().to_vec());
+            let batch = policy.last_lookahead().batch.clone();
             let values = policy.values(&batch);
-            let score = |i: usize| {
-                let future = if outcomes[i] == Outcome::Running { discount * values[i] as f64 } else { 0.0 };
-                rewards[i] * scale + future
-            };
-            let mut order: Vec<usize> = (0..rewards.len()).collect();
+            let (la, scale) = (policy.last_lookahead(), policy.reward_scale());
+            let score = |i: usize| la.score_of(i, &values, scale, discount);
+            let mut order: Vec<usize> = (0..values.len()).collect();
             order.sort_by(|&a, &b| score(b).total_cmp(&score(a)));
             let top: Vec<String> = order.iter().take(4).map(|&i| format!("{i}:{:.3}", score(i))).collect();
             let nearest = obs.humans.iter().map(|h| (h.pos - obs.pos).norm()).fold(f64::INFINITY, f64::min);

@@ -162,6 +162,18 @@ impl Lookahead {
         }
     }
 
+    /// Action `i`'s score: R·`reward_scale` + γ_s·V(J'), without the bootstrap after an action
+    /// that ends the episode.
+    pub fn score_of(&self, i: usize, values: &[f32], reward_scale: f64, discount: f64) -> f64 {
+        Self::score(self.rewards[i], self.outcomes[i], values.get(i).copied().unwrap_or(0.0), reward_scale, discount)
+    }
+
+    #[inline]
+    fn score(reward: f64, outcome: Outcome, value: f32, reward_scale: f64, discount: f64) -> f64 {
+        let future = if outcome == Outcome::Running { discount * value as f64 } else { 0.0 };
+        reward * reward_scale + future
+    }
+
     /// The index of the best action given V(J') of each: R·`reward_scale` + γ_s·V, with no
     /// bootstrap after an action that ends the episode. An action that reaches the goal wins
     /// outright: the goal is the largest terminal reward, so a bootstrapped value that beats it
@@ -176,9 +188,7 @@ impl Lookahead {
             if (reaches_goal && o != Outcome::Success) || !open(i) {
                 continue;
             }
-            let future =
-                if o == Outcome::Running { discount * values.get(i).copied().unwrap_or(0.0) as f64 } else { 0.0 };
-            let score = r * reward_scale + future;
+            let score = Self::score(r, o, values.get(i).copied().unwrap_or(0.0), reward_scale, discount);
             if score > best.0 {
                 best = (score, i);
             }

@@ -127,6 +127,17 @@ impl ValuePolicy {
         }
     }
 
+    /// The scale the lookahead applies to rewards (the learner's `reward_scale`).
+    pub fn reward_scale(&self) -> f64 {
+        self.reward_scale
+    }
+
+    /// The per-step discount the lookahead scores with in `world`: the training γ's for a model
+    /// that brings its own reward (SARL\*), else the world's.
+    pub fn step_discount(&self, world: &World) -> f64 {
+        self.lookahead_reward.as_ref().map_or_else(|| world.step_discount(), |(_, gamma)| gamma.powf(world.dt))
+    }
+
     /// The lookahead of the last decision (rewards, outcomes, next states).
     pub fn last_lookahead(&self) -> &Lookahead {
         &self.lookahead
@@ -156,10 +167,8 @@ impl ValuePolicy {
             let i = (0..set.len()).filter(|&i| !self.blocked[i]).nth(k).unwrap_or(0);
             return (i, set.action(i, obs.v_pref, axis));
         }
-        let (reward, discount) = match &self.lookahead_reward {
-            Some((r, gamma)) => (*r, gamma.powf(world.dt)),
-            None => (world.reward, world.step_discount()),
-        };
+        let (reward, discount) =
+            (self.lookahead_reward.as_ref().map_or(world.reward, |(r, _)| *r), self.step_discount(world));
         self.lookahead.expand_with(obs, world, set, &reward, self.costmap_horizon);
         if self.lookahead.all_blocked() {
             return sarl_star::escape(set, obs.v_pref, axis);

@@ -46,6 +46,8 @@ pub enum PolicyError {
     WrongLayout { path: String, name: String, expected: FeatureLayout, found: FeatureLayout },
     #[error("checkpoint {path}: the record's {key} is missing or invalid ({message}); a SARL* model scores with the reward it was trained on")]
     TrainingReward { path: String, key: &'static str, message: String },
+    #[error("checkpoint {path}: the record's {key} is missing or invalid ({message})")]
+    TrainingEnv { path: String, key: &'static str, message: String },
 }
 
 /// The layout a learned policy's model must have.
@@ -126,6 +128,20 @@ pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, reward_scale: f64)
         policy.set_lookahead_reward(reward, gamma);
     }
     Ok(policy)
+}
+
+/// A learned policy from a checkpoint together with the environment constants it was trained
+/// under (its record's `config.env` and reward scale), for tools that replay a model as trained.
+pub fn load_as_trained(path: &Path) -> Result<(ValuePolicy, EnvConfig), PolicyError> {
+    let shown = path.display().to_string();
+    let record =
+        checkpoint::load_record(path).map_err(|source| PolicyError::Checkpoint { path: shown.clone(), source })?;
+    let bad = |key: &'static str, message: String| PolicyError::TrainingEnv { path: shown.clone(), key, message };
+    let env: EnvConfig = serde_json::from_value(record.config.get("env").cloned().unwrap_or_default())
+        .map_err(|e| bad("config.env", e.to_string()))?;
+    let scale = record.config.pointer("/agent/dqn/reward_scale").and_then(|s| s.as_f64()).filter(|s| *s > 0.0);
+    let scale = scale.ok_or_else(|| bad("config.agent.dqn.reward_scale", "expected a number > 0".into()))?;
+    Ok((load_learned(&record.policy, path, &env, scale)?, env))
 }
 
 /// A learned policy from weights in memory (safetensors bytes) of the architecture `network`,
