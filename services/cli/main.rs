@@ -7,6 +7,7 @@ mod eval;
 mod policies;
 mod query;
 mod report;
+mod selection;
 mod train;
 mod train_cluster;
 

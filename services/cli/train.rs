@@ -8,11 +8,12 @@
 
 use crate::config::Config;
 use crate::policies::load_learned;
+use crate::selection::{self, BackgroundValidation};
 use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use socialstar_agent::checkpoint;
-use socialstar_agent::train::{train, LogRow, Validation, ValidationSet};
+use socialstar_agent::train::{train, LogRow};
 use socialstar_report::train_log::TrainLogRow;
 use socialstar_sim::env::Env;
 use socialstar_sim::eval::{evaluate, Metrics};
@@ -97,24 +98,26 @@ pub fn run(args: TrainArgs) -> Result<()> {
         ));
     };
     let policy = cfg.agent.network.layout.policy_name();
-    let chosen = if args.single_process {
+    let (chosen, validation) = if args.single_process {
         let summary = train(&cfg.agent, &cfg.env, policy, out, git_commit(), &mut on_episode).context("training")?;
         eprintln!(
             "trained {} episodes, {} steps, {} updates in {:.0} s",
             summary.episodes, summary.env_steps, summary.updates, summary.wall_time_s
         );
-        summary.best_checkpoint.clone().unwrap_or_else(|| summary.final_checkpoint.clone())
+        bar.finish();
+        (summary.best_checkpoint.clone().unwrap_or_else(|| summary.final_checkpoint.clone()), None)
     } else {
         let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
         anyhow::ensure!((1..=256).contains(&workers), "--workers must be in 1..=256, got {workers}");
-        crate::train_cluster::run(&cfg, workers, out, &mut on_episode)?
+        // The cluster keeps checkpoints along the way (`cluster.learner.keep_every`): choose
+        // among them on the validation set, as the single-process loop does.
+        let kept = out.join("checkpoints").join("kept");
+        let background = BackgroundValidation::start(kept.clone(), &cfg)?;
+        let last = crate::train_cluster::run(&cfg, workers, out, &mut on_episode)?;
+        bar.finish();
+        let (chosen, validation) = selection::choose(&kept, last, &cfg, background.finish())?;
+        (chosen, Some(validation))
     };
-    bar.finish();
-    // The cluster keeps checkpoints along the way (`cluster.learner.keep_every`, default 20 000):
-    // choose among them on the validation set, as the single-process loop does.
-    let kept = out.join("checkpoints").join("kept");
-    let (chosen, validation) =
-        if !args.single_process && kept.is_dir() { select_on_validation(&kept, chosen, &cfg)? } else { (chosen, None) };
     let log = out.join("train_log.csv");
     reward_curve(&log, &out.join("reward_curve.svg"))?;
     eprintln!("evaluating {} on circle_crossing", chosen.display());
@@ -137,56 +140,6 @@ pub fn run(args: TrainArgs) -> Result<()> {
         out.join("model.safetensors").display()
     );
     Ok(())
-}
-
-/// The best of the kept checkpoints in `dir` and `last` by validation score (held-out seeds and
-/// scenarios, `agent.train.validation_*`), with its scores. The checkpoints are validated on one
-/// thread per core (training has ended, so the cores are free); the choice is the same as one
-/// thread's: the first of the highest score in file order.
-fn select_on_validation(dir: &Path, last: PathBuf, cfg: &Config) -> Result<(PathBuf, Option<Validation>)> {
-    let mut candidates: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
-        .collect();
-    candidates.sort();
-    candidates.push(last);
-    let name = cfg.agent.network.layout.policy_name();
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(candidates.len());
-    let validate = |k: usize| -> Result<Vec<(usize, Validation)>> {
-        let mut set = ValidationSet::new(&cfg.agent, &cfg.env)?;
-        let mut out = Vec::new();
-        for i in (k..candidates.len()).step_by(threads) {
-            let mut policy = load_learned(name, &candidates[i], cfg)?;
-            out.push((i, set.run(&mut policy)?));
-        }
-        Ok(out)
-    };
-    let mut scored: Vec<(usize, Validation)> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads).map(|k| s.spawn(move || validate(k))).collect();
-        handles.into_iter().map(|h| h.join().map_err(|_| anyhow::anyhow!("a validation thread panicked"))?).try_fold(
-            Vec::new(),
-            |mut all, part| {
-                all.extend(part?);
-                Ok::<_, anyhow::Error>(all)
-            },
-        )
-    })?;
-    scored.sort_by_key(|(i, _)| *i);
-    let mut best: Option<(usize, Validation)> = None;
-    for (i, v) in scored {
-        eprintln!(
-            "validation {}: success {:.3}, collision {:.3}, score {:.3}",
-            candidates[i].display(),
-            v.success_rate,
-            v.collision_rate,
-            v.score()
-        );
-        if best.as_ref().is_none_or(|(_, b)| v.score() > b.score()) {
-            best = Some((i, v));
-        }
-    }
-    best.map(|(i, v)| (candidates[i].clone(), Some(v))).context("no checkpoint to validate")
 }
 
 /// Evaluates a checkpoint on circle_crossing's test seeds and writes metrics.json there.

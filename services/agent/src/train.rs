@@ -77,6 +77,14 @@ pub struct TrainConfig {
     pub validation_episodes: usize,
     /// Shipped scenarios validated on, at seeds from 1 000 000 (apart from the test seeds).
     pub validation_named: Vec<String>,
+    /// Choosing among the cluster's kept checkpoints (`socialstar train`): the best this many by
+    /// validation are validated again on `confirm_rounds` fresh sets of the same size (other
+    /// procedural scenarios, other seeds), and the best over all their episodes is chosen. The
+    /// best of some thirty noisy scores is most often lucky, not best; more episodes for the
+    /// few near the top correct that at a small cost (0 = choose on validation alone).
+    pub confirm_top: usize,
+    /// Fresh validation sets for each of the `confirm_top` (see there).
+    pub confirm_rounds: u64,
     /// Episodes per row of train_log.csv.
     pub log_every: u64,
 }
@@ -98,6 +106,8 @@ impl Default for TrainConfig {
             validation_scenarios: 60,
             validation_episodes: 40,
             validation_named: vec!["circle_crossing".into(), "paper_s4".into()],
+            confirm_top: 4,
+            confirm_rounds: 2,
             log_every: 50,
         }
     }
@@ -130,6 +140,14 @@ impl AgentConfig {
             && t.epsilon.decay >= 0.0)
         {
             return Err("`train.epsilon` needs 0 ≤ min ≤ start ≤ 1 and decay ≥ 0".into());
+        }
+        if t.validation_scenarios >= ROUND_SEEDS as usize || t.validation_episodes >= ROUND_SEEDS as usize {
+            return Err(format!(
+                "`train.validation_scenarios` and `train.validation_episodes` must be < {ROUND_SEEDS}"
+            ));
+        }
+        if t.confirm_rounds > 8 {
+            return Err(format!("`train.confirm_rounds` must be ≤ 8, got {}", t.confirm_rounds));
         }
         if t.log_every == 0 {
             return Err("`train.log_every` must be ≥ 1".into());
@@ -224,7 +242,24 @@ impl Validation {
     pub fn score(&self) -> f64 {
         self.success_rate - 0.5 * self.collision_rate - 0.001 * self.mean_nav_time_s
     }
+
+    /// The rates over the episodes of both (navigation time weighted by episodes).
+    pub fn pooled(&self, other: &Validation) -> Validation {
+        let (a, b) = (self.episodes as f64, other.episodes as f64);
+        let n = (a + b).max(1.0);
+        let mix = |x: f64, y: f64| (x * a + y * b) / n;
+        Validation {
+            success_rate: mix(self.success_rate, other.success_rate),
+            collision_rate: mix(self.collision_rate, other.collision_rate),
+            mean_nav_time_s: mix(self.mean_nav_time_s, other.mean_nav_time_s),
+            episodes: self.episodes + other.episodes,
+        }
+    }
 }
+
+/// Seeds set apart for each validation round: round k uses episode seeds from
+/// 1 000 000 + k·ROUND_SEEDS (named scenarios) and 2 000 000 + k·ROUND_SEEDS (procedural).
+const ROUND_SEEDS: u64 = 100_000;
 
 /// The held-out validation set: procedural scenarios from their own seed plus shipped ones at
 /// seeds far from the test seeds.
@@ -233,16 +268,24 @@ pub struct ValidationSet {
 }
 
 impl ValidationSet {
+    /// The validation set (round 0).
     pub fn new(cfg: &AgentConfig, env_cfg: &EnvConfig) -> Result<Self, TrainError> {
+        Self::round(cfg, env_cfg, 0)
+    }
+
+    /// Round `k` of the validation set: the same size and kinds of case, but its own procedural
+    /// scenarios and seeds, disjoint from every other round's and from the test seeds.
+    pub fn round(cfg: &AgentConfig, env_cfg: &EnvConfig, k: u64) -> Result<Self, TrainError> {
         let mut cases = Vec::new();
-        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_0000_0000_0001 ^ cfg.train.seed);
+        let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_0000_0000_0001 ^ cfg.train.seed ^ (k << 40));
+        let offset = k * ROUND_SEEDS;
         for i in 0..cfg.train.validation_scenarios {
             let s = procedural::sample(&cfg.train.procedural, &mut rng);
-            cases.push((Env::new(s, *env_cfg)?, vec![2_000_000 + i as u64]));
+            cases.push((Env::new(s, *env_cfg)?, vec![2_000_000 + offset + i as u64]));
         }
         for name in &cfg.train.validation_named {
             let s = Scenario::load(name).map_err(EnvError::from)?;
-            let seeds = (0..cfg.train.validation_episodes as u64).map(|k| 1_000_000 + k).collect();
+            let seeds = (0..cfg.train.validation_episodes as u64).map(|j| 1_000_000 + offset + j).collect();
             cases.push((Env::new(s, *env_cfg)?, seeds));
         }
         Ok(Self { cases })
@@ -440,4 +483,45 @@ pub fn train(
         best_checkpoint: best.map(|(_, p)| p),
         final_checkpoint: final_path,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every (scenario, seed) a set runs.
+    fn episodes(set: &ValidationSet) -> Vec<(String, u64)> {
+        set.cases
+            .iter()
+            .flat_map(|(env, seeds)| seeds.iter().map(move |s| (format!("{:?}", env.scenario()), *s)))
+            .collect()
+    }
+
+    #[test]
+    fn validation_rounds_are_disjoint_and_round_zero_is_the_validation_set() {
+        let cfg = AgentConfig {
+            train: TrainConfig { validation_scenarios: 5, validation_episodes: 3, ..TrainConfig::default() },
+            ..AgentConfig::default()
+        };
+        let env = EnvConfig::default();
+        let zero = episodes(&ValidationSet::new(&cfg, &env).unwrap());
+        assert_eq!(zero, episodes(&ValidationSet::round(&cfg, &env, 0).unwrap()));
+        let one = episodes(&ValidationSet::round(&cfg, &env, 1).unwrap());
+        let two = episodes(&ValidationSet::round(&cfg, &env, 2).unwrap());
+        assert_eq!((zero.len(), one.len(), two.len()), (11, 11, 11));
+        for (a, b) in [(&zero, &one), (&zero, &two), (&one, &two)] {
+            assert!(a.iter().all(|e| !b.contains(e)), "rounds share an episode");
+            assert!(a.iter().chain(b).all(|(_, s)| *s >= 1_000_000), "a validation seed among the test seeds");
+        }
+        // Other procedural worlds, not only other seeds.
+        assert_ne!(zero[0].0, one[0].0);
+    }
+
+    #[test]
+    fn pooled_validation_weights_by_episodes() {
+        let a = Validation { success_rate: 1.0, collision_rate: 0.0, mean_nav_time_s: 10.0, episodes: 1 };
+        let b = Validation { success_rate: 0.5, collision_rate: 0.5, mean_nav_time_s: 13.0, episodes: 3 };
+        let p = a.pooled(&b);
+        assert_eq!((p.success_rate, p.collision_rate, p.mean_nav_time_s, p.episodes), (0.625, 0.375, 12.25, 4));
+    }
 }

@@ -37,9 +37,9 @@ pub struct LearnerSettings {
     /// M: updates between checkpoints (0 = only at shutdown).
     pub checkpoint_every: u64,
     /// Also keep a copy of the checkpoint every this many updates in `checkpoint_dir/kept/`
-    /// (`updates-N.safetensors` + `.json`; 0 = none), for validation-based selection after
-    /// training (`socialstar train` picks the best; the values of successive checkpoints swing
-    /// by ±0.1 in validation success, so the last is rarely the best).
+    /// (`updates-N.safetensors` + `.json`; 0 = none), for validation-based selection
+    /// (`socialstar train` validates them as they appear and picks the best; the values of
+    /// successive checkpoints swing by ±0.1 in validation success, so the last is rarely the best).
     pub keep_every: u64,
     /// Where checkpoints go (`latest.safetensors` + `.json`); resumed from on start.
     pub checkpoint_dir: PathBuf,
@@ -63,7 +63,7 @@ impl Default for LearnerSettings {
         Self {
             publish_every: 10,
             checkpoint_every: 5000,
-            keep_every: 20_000,
+            keep_every: 10_000,
             checkpoint_dir: PathBuf::from("runs/cluster/checkpoints"),
             prefetch: 8,
             sampling: Sampling::Query,
@@ -428,9 +428,14 @@ fn train_loop(
 fn keep(latest: &std::path::Path, dir: &std::path::Path, updates: u64) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let to = dir.join(format!("updates-{updates:09}.safetensors"));
-    let pairs = [(latest.to_path_buf(), to.clone()), (checkpoint::record_path(latest), checkpoint::record_path(&to))];
+    // The record first and the weights last, each through a rename: a reader that sees the
+    // `.safetensors` file (`socialstar train` validates kept checkpoints as they appear) finds
+    // both whole.
+    let pairs = [(checkpoint::record_path(latest), checkpoint::record_path(&to)), (latest.to_path_buf(), to)];
     for (from, to) in pairs {
-        std::fs::copy(&from, &to).with_context(|| format!("cannot copy {} to {}", from.display(), to.display()))?;
+        let part = to.with_extension("part");
+        std::fs::copy(&from, &part).with_context(|| format!("cannot copy {} to {}", from.display(), part.display()))?;
+        std::fs::rename(&part, &to).with_context(|| format!("cannot rename {} to {}", part.display(), to.display()))?;
     }
     Ok(())
 }

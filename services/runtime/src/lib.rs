@@ -27,6 +27,7 @@ mod config;
 mod liveliness;
 mod metrics;
 mod net;
+mod priority;
 mod shutdown;
 mod telemetry;
 
@@ -38,6 +39,7 @@ pub use net::{
     listening_endpoints, open_session, reliable_publisher, validate_endpoint, zenoh_config, Mode, ZenohArgs,
     SUPPORTED_PROTOCOLS,
 };
+pub use priority::lower_thread_priority;
 pub use shutdown::{shutdown_channel, shutdown_signal, ShutdownListener, ShutdownTrigger};
 pub use telemetry::{init_tracing, DEFAULT_LOG_FILTER};
 

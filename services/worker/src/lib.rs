@@ -271,7 +271,7 @@ pub async fn run(
     std::thread::Builder::new()
         .name(format!("sim-{}", cfg.id))
         .spawn(move || {
-            lower_thread_priority(cfg.settings.sim_nice);
+            socialstar_runtime::lower_thread_priority(cfg.settings.sim_nice);
             let res = simulate(
                 &cfg,
                 &inbox,
@@ -294,25 +294,6 @@ pub async fn run(
     }
     stop.store(true, Ordering::Relaxed);
     sim.await.context("the simulation thread panicked")?
-}
-
-/// Adds `nice` to the calling thread's niceness (Linux schedules threads, so this leaves the
-/// process's other threads alone).
-fn lower_thread_priority(nice: i32) {
-    #[cfg(target_os = "linux")]
-    if nice > 0 {
-        // SAFETY: plain syscalls on the calling thread's own id, no memory is passed.
-        let rc = unsafe {
-            let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
-            let now = libc::getpriority(libc::PRIO_PROCESS, tid);
-            libc::setpriority(libc::PRIO_PROCESS, tid, (now + nice).min(19))
-        };
-        if rc != 0 {
-            tracing::warn!(nice, error = %std::io::Error::last_os_error(), "could not lower the simulation thread's priority");
-        }
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = nice;
 }
 
 type Sink<'a> = &'a mut dyn FnMut(&[u8]) -> Result<()>;
