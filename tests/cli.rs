@@ -200,11 +200,18 @@ fn train_runs_the_cluster_and_chooses_a_kept_checkpoint() {
     let mut sorted = kept.clone();
     sorted.sort();
     assert_eq!(kept, sorted, "validation lines out of file order");
+    // The best few are confirmed on fresh rounds, and the choice is one of them.
+    let confirmed: Vec<&str> = err.lines().filter(|l| l.starts_with("confirmation ")).collect();
+    assert_eq!(confirmed.len(), validated.len().min(4), "{err}");
+    let chosen = err.lines().find_map(|l| l.strip_prefix("evaluating ")).and_then(|l| l.split(' ').next());
+    let chosen = chosen.unwrap_or_else(|| panic!("no `evaluating` line:\n{err}"));
+    assert!(confirmed.iter().any(|l| l.contains(chosen)), "{chosen} was not a finalist:\n{err}");
     for f in ["model.safetensors", "model.json", "train_log.csv", "reward_curve.svg", "eval/metrics.json"] {
         assert!(out.join(f).is_file(), "{f} missing:\n{err}");
     }
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
     assert_eq!(record["evaluation"]["circle_crossing"]["episodes"], 5);
-    assert!(record["evaluation"]["validation"]["episodes"].as_u64().unwrap() > 0, "{record}");
+    // Validation (4 procedural + 2 × 3 named episodes) and two confirmation rounds of the same.
+    assert_eq!(record["evaluation"]["validation"]["episodes"], 3 * (4 + 2 * 3), "{record}");
 }
