@@ -42,6 +42,7 @@ fn kept_checkpoints(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(paths)
 }
 
+/// One checkpoint's score on `set`, its greedy policy built as its record says.
 fn validate(path: &Path, set: &mut ValidationSet, cfg: &Config) -> Result<Validation> {
     let mut policy = load_learned(cfg.agent.network.layout.policy_name(), path, cfg)?;
     set.run(&mut policy).with_context(|| format!("validating {}", path.display()))
