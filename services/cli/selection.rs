@@ -160,7 +160,9 @@ fn first_best<'a>(candidates: &'a [PathBuf], scores: &Scores) -> Result<(&'a Pat
 /// best over all their episodes.
 pub fn choose(dir: &Path, last: PathBuf, cfg: &Config, known: Scores) -> Result<(PathBuf, Validation)> {
     let mut candidates = kept_checkpoints(dir)?;
-    candidates.push(last);
+    if !candidates.contains(&last) {
+        candidates.push(last);
+    }
     let missing: Vec<(PathBuf, u64)> =
         candidates.iter().filter(|p| !known.contains_key(*p)).map(|p| (p.clone(), 0)).collect();
     eprintln!(
@@ -171,30 +173,16 @@ pub fn choose(dir: &Path, last: PathBuf, cfg: &Config, known: Scores) -> Result<
     );
     let mut scores = known;
     scores.extend(missing.iter().map(|(p, _)| p.clone()).zip(validate_all(&missing, cfg)?));
-    for path in &candidates {
-        let v = scores[path];
-        eprintln!(
-            "validation {}: success {:.3}, collision {:.3}, score {:.3}",
-            path.display(),
-            v.success_rate,
-            v.collision_rate,
-            v.score()
-        );
-    }
+    print_scores("validation", &candidates, &scores);
     // Confirmation: the top few (by score, ties in file order), each on fresh rounds.
     let t = &cfg.agent.train;
-    let mut ranked: Vec<&PathBuf> = Vec::new();
-    for path in &candidates {
-        if !ranked.contains(&path) {
-            ranked.push(path);
-        }
-    }
-    ranked.sort_by(|a, b| scores[*b].score().total_cmp(&scores[*a].score()));
-    ranked.truncate(if t.confirm_rounds == 0 { 0 } else { t.confirm_top });
-    if ranked.is_empty() {
+    if t.confirm_rounds == 0 || t.confirm_top == 0 {
         let (path, v) = first_best(&candidates, &scores)?;
         return Ok((path.clone(), v));
     }
+    let mut ranked: Vec<&PathBuf> = candidates.iter().collect();
+    ranked.sort_by(|a, b| scores[*b].score().total_cmp(&scores[*a].score()));
+    ranked.truncate(t.confirm_top);
     let jobs: Vec<(PathBuf, u64)> =
         ranked.iter().flat_map(|p| (1..=t.confirm_rounds).map(move |k| ((*p).clone(), k))).collect();
     let mut pooled = Scores::new();
@@ -203,10 +191,17 @@ pub fn choose(dir: &Path, last: PathBuf, cfg: &Config, known: Scores) -> Result<
         pooled.insert(path.clone(), so_far.pooled(&v));
     }
     let finalists: Vec<PathBuf> = candidates.iter().filter(|p| pooled.contains_key(*p)).cloned().collect();
-    for path in &finalists {
-        let v = pooled[path];
+    print_scores("confirmation", &finalists, &pooled);
+    let (path, v) = first_best(&finalists, &pooled)?;
+    Ok((path.clone(), v))
+}
+
+/// One stderr line per checkpoint: `LABEL PATH (N episodes): success …, collision …, score …`.
+fn print_scores(label: &str, paths: &[PathBuf], scores: &Scores) {
+    for path in paths {
+        let v = scores[path];
         eprintln!(
-            "confirmation {} ({} episodes): success {:.3}, collision {:.3}, score {:.3}",
+            "{label} {} ({} episodes): success {:.3}, collision {:.3}, score {:.3}",
             path.display(),
             v.episodes,
             v.success_rate,
@@ -214,8 +209,6 @@ pub fn choose(dir: &Path, last: PathBuf, cfg: &Config, known: Scores) -> Result<
             v.score()
         );
     }
-    let (path, v) = first_best(&finalists, &pooled)?;
-    Ok((path.clone(), v))
 }
 
 #[cfg(test)]
