@@ -140,7 +140,8 @@ pub struct Crowd {
 #[derive(Debug, Clone)]
 enum Model {
     Sfm(sfm::SocialForce),
-    Orca(orca::Orca),
+    // Boxed: ORCA keeps its scratch buffers inline, which would make every crowd that size.
+    Orca(Box<orca::Orca>),
 }
 
 impl Crowd {
@@ -155,7 +156,7 @@ impl Crowd {
     ) -> Self {
         let model = match kind {
             CrowdModelKind::Sfm => Model::Sfm(sfm::SocialForce::new(sfm_params)),
-            CrowdModelKind::Orca => Model::Orca(orca::Orca::new(orca_params, obstacles)),
+            CrowdModelKind::Orca => Model::Orca(Box::new(orca::Orca::new(orca_params, obstacles))),
         };
         let n = humans.len();
         Self {

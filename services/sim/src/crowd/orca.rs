@@ -105,6 +105,15 @@ struct Line {
     dir: Vec2,
 }
 
+/// An agent's candidate neighbours (indices `0..total` but `skip`) in their order by distance
+/// at its last plan.
+#[derive(Debug, Clone, Default)]
+struct KeptOrder {
+    total: usize,
+    skip: Option<usize>,
+    order: Vec<u32>,
+}
+
 /// An obstacle vertex as RVO2 keeps it: the edge from it to `next` is one obstacle segment.
 #[derive(Debug, Clone, Copy)]
 struct Vertex {
@@ -134,7 +143,12 @@ pub struct Orca {
     // Scratch, cleared and reused so that planning allocates nothing once warm.
     lines: Vec<Line>,
     proj_lines: Vec<Line>,
-    agent_nb: Vec<(f64, usize)>,
+    /// The other agents as [`neighbour_key`]s, sorted: the neighbours are its head.
+    cand: Vec<u128>,
+    /// Per planned agent, its candidates' order by distance at its last plan.
+    orders: Vec<KeptOrder>,
+    /// The positions of the agents being planned among, `a` then `b` of [`Orca::plan_one`].
+    positions: Vec<Vec2>,
     obst_nb: Vec<(f64, usize)>,
     new_vel: Vec<Vec2>,
     /// What the last [`Orca::plan`] found.
@@ -232,7 +246,9 @@ impl Orca {
             polys,
             lines: Vec::with_capacity(k + 16),
             proj_lines: Vec::with_capacity(k + 16),
-            agent_nb: Vec::with_capacity(k),
+            cand: Vec::with_capacity(k),
+            orders: Vec::new(),
+            positions: Vec::new(),
             obst_nb: Vec::with_capacity(16),
             new_vel: Vec::new(),
             info: PlanInfo::default(),
@@ -260,9 +276,12 @@ impl Orca {
         let mut new_vel = std::mem::take(&mut self.new_vel);
         new_vel.clear();
         self.info = PlanInfo::default();
+        self.orders.resize_with(agents.len(), KeptOrder::default);
+        self.positions.clear();
+        self.positions.extend(agents.iter().chain(others).map(|a| a.pos));
         for (i, me) in agents.iter().enumerate() {
             let pref = preferred.get(i).copied().unwrap_or_else(Vec2::zeros);
-            new_vel.push(self.plan_one(me, pref, agents, Some(i), others, dt));
+            new_vel.push(self.plan_one(me, pref, agents, Some(i), others, dt, Some(i)));
         }
         self.new_vel = new_vel;
         self.info
@@ -282,11 +301,15 @@ impl Orca {
     /// skipped, so `me` may be passed inside `neighbours`.
     pub fn velocity(&mut self, me: &Agent, preferred: Vec2, neighbours: &[Agent], dt: f64) -> Vec2 {
         let skip = neighbours.iter().position(|n| std::ptr::eq(n, me) || n == me);
-        self.plan_one(me, preferred, neighbours, skip, &[], dt)
+        self.positions.clear();
+        self.positions.extend(neighbours.iter().map(|a| a.pos));
+        self.plan_one(me, preferred, neighbours, skip, &[], dt, None)
     }
 
     /// RVO2's `computeNeighbors` + `computeNewVelocity` for one agent. Neighbours are `a` then
-    /// `b`, with `a[skip]` left out.
+    /// `b`, with `a[skip]` left out, and `self.positions` holds their positions; `slot` is where
+    /// the agent keeps its neighbour order between plans (with `skip` the same).
+    #[allow(clippy::too_many_arguments)]
     fn plan_one(
         &mut self,
         me: &Agent,
@@ -295,6 +318,7 @@ impl Orca {
         skip: Option<usize>,
         b: &[Agent],
         dt: f64,
+        slot: Option<usize>,
     ) -> Vec2 {
         let max_speed = if me.v_pref.is_finite() && me.v_pref > 0.0 { me.v_pref } else { 0.0 };
         if max_speed == 0.0 {
@@ -329,39 +353,7 @@ impl Orca {
             }
         }
 
-        // The `max_neighbors` nearest agents within `neighbor_dist`, nearest first (RVO2's
-        // insertion; once the list is full only agents nearer than its farthest one enter).
-        self.agent_nb.clear();
-        let cap = p.max_neighbors;
-        if cap > 0 {
-            let nb = &mut self.agent_nb;
-            let mut range_sq = p.neighbor_dist * p.neighbor_dist;
-            let mut insert = |d: f64, j: usize| {
-                // Also false for NaN.
-                if d < range_sq {
-                    if nb.len() < cap {
-                        nb.push((d, j));
-                    }
-                    let mut i = nb.len() - 1;
-                    while i > 0 && d < nb[i - 1].0 {
-                        nb[i] = nb[i - 1];
-                        i -= 1;
-                    }
-                    nb[i] = (d, j);
-                    if nb.len() == cap {
-                        range_sq = nb[cap - 1].0;
-                    }
-                }
-            };
-            for (j, other) in a.iter().enumerate() {
-                if skip != Some(j) {
-                    insert((other.pos - pos).norm_squared(), j);
-                }
-            }
-            for (j, other) in b.iter().enumerate() {
-                insert((other.pos - pos).norm_squared(), a.len() + j);
-            }
-        }
+        let neighbours = self.nearest(pos, skip, slot);
 
         self.lines.clear();
         self.obstacle_lines(pos, vel, radius);
@@ -369,7 +361,8 @@ impl Orca {
 
         let inv_th = 1.0 / p.time_horizon;
         let inv_dt = 1.0 / dt;
-        for &(_, j) in &self.agent_nb {
+        for &key in &self.cand[..neighbours] {
+            let j = key as u32 as usize;
             let other = if j < a.len() { &a[j] } else { &b[j - a.len()] };
             let rel_pos = other.pos - pos;
             let rel_vel = vel - other.vel;
@@ -422,6 +415,38 @@ impl Orca {
             result *= max_speed / speed_sq.sqrt();
         }
         result
+    }
+
+    /// RVO2's `computeNeighbors` among `self.positions` (with index `skip` left out): the
+    /// `max_neighbors` nearest within `neighbor_dist` of `pos`, nearest first and ties in index
+    /// order, put at the head of `self.cand`; returns how many. That is the list RVO2's insertion
+    /// builds (once full, only a strictly nearer agent enters), i.e. the head of the stable sort
+    /// by distance. Distances change little from one plan to the next, so the candidates are
+    /// sorted starting from the agent's order of its last plan (kept in `slot`): an insertion
+    /// sort of a nearly sorted list makes about one comparison per candidate, where inserting
+    /// them in index order shifts half the list for most (BENCHMARKS.md). The order only makes
+    /// the sort faster; the result is the same without it.
+    fn nearest(&mut self, pos: Vec2, skip: Option<usize>, slot: Option<usize>) -> usize {
+        let total = self.positions.len();
+        let kept = slot.and_then(|k| self.orders.get_mut(k)).map(std::mem::take).unwrap_or_default();
+        let mut order = kept.order;
+        // Every candidate index but `skip`, in the last plan's order if it had the same ones.
+        if (kept.total, kept.skip) != (total, skip) || order.is_empty() {
+            order.clear();
+            order.extend((0..total).filter(|&j| skip != Some(j)).map(|j| j as u32));
+        }
+        let cand = &mut self.cand;
+        cand.clear();
+        cand.extend(order.iter().map(|&j| neighbour_key((self.positions[j as usize] - pos).norm_squared(), j)));
+        insertion_sort(cand);
+        order.clear();
+        order.extend(cand.iter().map(|&key| key as u32));
+        if let Some(kept) = slot.and_then(|k| self.orders.get_mut(k)) {
+            *kept = KeptOrder { total, skip, order };
+        }
+        let range_sq = self.params.neighbor_dist * self.params.neighbor_dist;
+        // `<` is also false for NaN.
+        cand.iter().take(self.params.max_neighbors).take_while(|&&key| key_distance_sq(key) < range_sq).count()
     }
 
     /// RVO2's obstacle ORCA lines for the obstacle neighbours in `self.obst_nb`.
@@ -549,6 +574,33 @@ impl Orca {
                 push_line(lines, Line { point: right_cut + perp(dir) * r_th, dir });
             }
         }
+    }
+}
+
+/// A candidate neighbour `j` at squared distance `d` as one integer that orders by distance, then
+/// index. A distance is a number ≥ 0 or NaN: the bits of the numbers order as their values, and
+/// NaN bits sort after them all.
+#[inline]
+fn neighbour_key(d: f64, j: u32) -> u128 {
+    (u128::from(d.to_bits()) << 32) | u128::from(j)
+}
+
+/// The squared distance in a [`neighbour_key`].
+#[inline]
+fn key_distance_sq(key: u128) -> f64 {
+    f64::from_bits((key >> 32) as u64)
+}
+
+/// Sorts ascending; cheapest when `v` is nearly sorted already.
+fn insertion_sort<T: Ord + Copy>(v: &mut [T]) {
+    for k in 1..v.len() {
+        let x = v[k];
+        let mut m = k;
+        while m > 0 && x < v[m - 1] {
+            v[m] = v[m - 1];
+            m -= 1;
+        }
+        v[m] = x;
     }
 }
 
@@ -706,6 +758,66 @@ mod tests {
             }
         }
         gap
+    }
+
+    /// RVO2's `insertAgentNeighbor`, candidates in index order: the list `nearest` must build.
+    fn rvo2_neighbours(positions: &[Vec2], pos: Vec2, skip: Option<usize>, p: &OrcaParams) -> Vec<usize> {
+        let mut list: Vec<(f64, usize)> = Vec::new();
+        let mut range_sq = p.neighbor_dist * p.neighbor_dist;
+        for (j, q) in positions.iter().enumerate() {
+            let d = (q - pos).norm_squared();
+            let nearer = d < range_sq;
+            if Some(j) == skip || p.max_neighbors == 0 || !nearer {
+                continue;
+            }
+            if list.len() < p.max_neighbors {
+                list.push((d, j));
+            }
+            let mut i = list.len() - 1;
+            while i != 0 && d < list[i - 1].0 {
+                list[i] = list[i - 1];
+                i -= 1;
+            }
+            list[i] = (d, j);
+            if list.len() == p.max_neighbors {
+                range_sq = list[list.len() - 1].0;
+            }
+        }
+        list.into_iter().map(|(_, j)| j).collect()
+    }
+
+    #[test]
+    fn nearest_neighbours_are_rvo2s_whatever_order_is_kept() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for case in 0..400 {
+            let params = OrcaParams {
+                max_neighbors: rng.random_range(0..12),
+                neighbor_dist: [10.0, 2.0, 0.5][case % 3],
+                ..OrcaParams::default()
+            };
+            let mut orca = Orca::new(params, &ObstacleSet::default());
+            orca.orders.resize_with(3, KeptOrder::default);
+            let n = rng.random_range(1..30);
+            // Coarse positions make ties in distance; a NaN is never a neighbour.
+            let mut positions: Vec<Vec2> = (0..n)
+                .map(|_| Vec2::new(rng.random_range(-6..6) as f64 * 0.5, rng.random_range(-6..6) as f64 * 0.5))
+                .collect();
+            if case % 7 == 0 {
+                positions[n / 2].x = f64::NAN;
+            }
+            // Several plans of one slot: the kept order is stale, then nearly right.
+            for _ in 0..4 {
+                for q in positions.iter_mut() {
+                    *q += Vec2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3));
+                }
+                let me = rng.random_range(0..n);
+                let pos = positions[me];
+                orca.positions.clone_from(&positions);
+                let count = orca.nearest(pos, Some(me), Some(me % 3));
+                let got: Vec<usize> = orca.cand[..count].iter().map(|&k| k as u32 as usize).collect();
+                assert_eq!(got, rvo2_neighbours(&positions, pos, Some(me), &params), "case {case}");
+            }
+        }
     }
 
     #[test]
