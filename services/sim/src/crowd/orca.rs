@@ -805,12 +805,14 @@ mod tests {
             if case % 7 == 0 {
                 positions[n / 2].x = f64::NAN;
             }
-            // Several plans of one slot: the kept order is stale, then nearly right.
+            // Several plans of one agent, everybody moving between them: its kept order is
+            // stale (or, from another agent's slot, of other candidates).
+            let me = rng.random_range(0..n);
             for _ in 0..4 {
                 for q in positions.iter_mut() {
-                    *q += Vec2::new(rng.random_range(-0.3..0.3), rng.random_range(-0.3..0.3));
+                    // On the grid, so ties in distance stay.
+                    *q += Vec2::new(rng.random_range(-1..=1) as f64 * 0.5, rng.random_range(-1..=1) as f64 * 0.5);
                 }
-                let me = rng.random_range(0..n);
                 let pos = positions[me];
                 orca.positions.clone_from(&positions);
                 let count = orca.nearest(pos, Some(me), Some(me % 3));
