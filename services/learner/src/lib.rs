@@ -41,6 +41,9 @@ pub struct LearnerSettings {
     /// (`socialstar train` validates them as they appear and picks the best; the values of
     /// successive checkpoints swing by ±0.1 in validation success, so the last is rarely the best).
     pub keep_every: u64,
+    /// At most this many kept checkpoints stay in `kept/`, the oldest deleted first (0 = all):
+    /// a bounded `socialstar train` run needs all of them, a long-running deployment a limit.
+    pub keep_limit: usize,
     /// Where checkpoints go (`latest.safetensors` + `.json`); resumed from on start.
     pub checkpoint_dir: PathBuf,
     /// Batches kept queued ahead of the update thread.
@@ -64,6 +67,7 @@ impl Default for LearnerSettings {
             publish_every: 10,
             checkpoint_every: 5000,
             keep_every: 10_000,
+            keep_limit: 0,
             checkpoint_dir: PathBuf::from("runs/cluster/checkpoints"),
             prefetch: 8,
             sampling: Sampling::Query,
@@ -415,13 +419,44 @@ fn train_loop(
         }
         if s.keep_every > 0 && learner.updates() % s.keep_every == 0 {
             save(&learner, env_steps)?;
-            keep(&latest, &s.checkpoint_dir.join("kept"), learner.updates())?;
+            let kept = s.checkpoint_dir.join("kept");
+            keep(&latest, &kept, learner.updates())?;
+            if s.keep_limit > 0 {
+                // Losing an old copy is no reason to stop training.
+                if let Err(e) = prune_kept(&kept, s.keep_limit) {
+                    tracing::warn!(dir = %kept.display(), error = %format!("{e:#}"), "cannot prune kept checkpoints");
+                }
+            }
         }
         if s.max_updates > 0 && learner.updates() >= s.max_updates {
             break;
         }
     }
     save(&learner, env_steps)
+}
+
+/// Deletes the oldest kept checkpoints in `dir` until at most `limit` are left: the weights
+/// first, then the record (the reverse of [`keep`], so no reader finds weights without theirs).
+fn prune_kept(dir: &std::path::Path, limit: usize) -> Result<()> {
+    let mut kept: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot read {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.starts_with("updates-") && name.ends_with(".safetensors")
+        })
+        .collect();
+    // The update count is zero-padded, so names sort by age.
+    kept.sort();
+    let excess = kept.len().saturating_sub(limit);
+    for weights in &kept[..excess] {
+        std::fs::remove_file(weights).with_context(|| format!("cannot delete {}", weights.display()))?;
+        let record = checkpoint::record_path(weights);
+        if record.exists() {
+            std::fs::remove_file(&record).with_context(|| format!("cannot delete {}", record.display()))?;
+        }
+    }
+    Ok(())
 }
 
 /// Copies the checkpoint `latest` (weights and record) to `dir/updates-N.safetensors`.
@@ -438,4 +473,36 @@ fn keep(latest: &std::path::Path, dir: &std::path::Path, updates: u64) -> Result
         std::fs::rename(&part, &to).with_context(|| format!("cannot rename {} to {}", part.display(), to.display()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pruning_keeps_the_newest_pairs_and_nothing_else_is_touched() {
+        let dir = tempfile::tempdir().unwrap();
+        let kept = dir.path();
+        for updates in [30_000u64, 10_000, 20_000, 40_000] {
+            for ext in ["safetensors", "json"] {
+                std::fs::write(kept.join(format!("updates-{updates:09}.{ext}")), b"x").unwrap();
+            }
+        }
+        std::fs::write(kept.join("notes.txt"), b"mine").unwrap();
+        prune_kept(kept, 2).unwrap();
+        let mut left: Vec<String> =
+            std::fs::read_dir(kept).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        left.sort();
+        let want = [
+            "notes.txt",
+            "updates-000030000.json",
+            "updates-000030000.safetensors",
+            "updates-000040000.json",
+            "updates-000040000.safetensors",
+        ];
+        assert_eq!(left, want);
+        // Under the limit, nothing goes.
+        prune_kept(kept, 5).unwrap();
+        assert_eq!(std::fs::read_dir(kept).unwrap().count(), 5);
+    }
 }
