@@ -162,6 +162,24 @@ fn the_shipped_model_is_used_without_a_checkpoint() {
     assert_eq!(m["success_rate"], 1.0, "the shipped model passes the wall of scenario 4: {m}");
 }
 
+/// SARL*'s fair budget (issue 5): the environment steps of the whole run that made the shipped
+/// Social A* model, which is the last row of its training log. Re-shipping either must keep them
+/// equal.
+#[test]
+fn sarl_star_trains_on_the_shipped_social_astar_runs_budget() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let log = std::fs::read_to_string(root.join("configs/models/social-astar.train_log.csv")).unwrap();
+    let mut rows = log.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let col = header.iter().position(|c| *c == "env_steps").unwrap();
+    let last = rows.filter(|r| !r.trim().is_empty()).last().unwrap();
+    let run_steps: u64 = last.split(',').nth(col).unwrap().parse().unwrap();
+    let cfg: toml::Value =
+        toml::from_str(&std::fs::read_to_string(root.join("configs/sarl_star.toml")).unwrap()).unwrap();
+    let budget = cfg["agent"]["train"]["max_env_steps"].as_integer().unwrap();
+    assert_eq!(budget as u64, run_steps);
+}
+
 /// The README's main command, the whole cluster in one process, for a few seconds: it keeps
 /// checkpoints, validates every one of them (on one thread per core) and the last, reports each
 /// in file order, and writes the chosen model, the log, Fig. 4 and the final evaluation.
