@@ -172,7 +172,7 @@ fn sarl_star_trains_on_the_shipped_social_astar_runs_budget() {
     let mut rows = log.lines();
     let header: Vec<&str> = rows.next().unwrap().split(',').collect();
     let col = header.iter().position(|c| *c == "env_steps").unwrap();
-    let last = rows.filter(|r| !r.trim().is_empty()).last().unwrap();
+    let last = rows.rfind(|r| !r.trim().is_empty()).unwrap();
     let run_steps: u64 = last.split(',').nth(col).unwrap().parse().unwrap();
     let cfg: toml::Value =
         toml::from_str(&std::fs::read_to_string(root.join("configs/sarl_star.toml")).unwrap()).unwrap();
