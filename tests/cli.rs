@@ -168,12 +168,8 @@ fn the_shipped_model_is_used_without_a_checkpoint() {
 #[test]
 fn sarl_star_trains_on_the_shipped_social_astar_runs_budget() {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
-    let log = std::fs::read_to_string(root.join("configs/models/social-astar.train_log.csv")).unwrap();
-    let mut rows = log.lines();
-    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
-    let col = header.iter().position(|c| *c == "env_steps").unwrap();
-    let last = rows.rfind(|r| !r.trim().is_empty()).unwrap();
-    let run_steps: u64 = last.split(',').nth(col).unwrap().parse().unwrap();
+    let log = socialstar_report::train_log::read(&root.join("configs/models/social-astar.train_log.csv")).unwrap();
+    let run_steps = log.last().unwrap().env_steps;
     let cfg: toml::Value =
         toml::from_str(&std::fs::read_to_string(root.join("configs/sarl_star.toml")).unwrap()).unwrap();
     let budget = cfg["agent"]["train"]["max_env_steps"].as_integer().unwrap();
