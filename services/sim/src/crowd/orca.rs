@@ -431,7 +431,7 @@ impl Orca {
         let kept = slot.and_then(|k| self.orders.get_mut(k)).map(std::mem::take).unwrap_or_default();
         let mut order = kept.order;
         // Every candidate index but `skip`, in the last plan's order if it had the same ones.
-        if (kept.total, kept.skip) != (total, skip) || order.is_empty() {
+        if (kept.total, kept.skip) != (total, skip) {
             order.clear();
             order.extend((0..total).filter(|&j| skip != Some(j)).map(|j| j as u32));
         }
