@@ -29,7 +29,8 @@ pub struct EvalRequest {
     #[serde(default)]
     pub seed: u64,
     /// A checkpoint to load the policy's weights from (at most one of `checkpoint` and
-    /// `weights_version`; neither: the evaluator's latest weights).
+    /// `weights_version`; neither: the newest Polyak average the learner sent, else its newest
+    /// online weights).
     #[serde(default)]
     pub checkpoint: Option<String>,
     /// The `Weights::version` to evaluate; the evaluator answers with an error if it does not

@@ -8,6 +8,7 @@
 //! | `socialstar/<run>/episodes/<worker>`  | one summary per finished episode       | binary `EpisodeSummary` |
 //! | `socialstar/<run>/weights/policy`     | the online network                     | binary `Weights` |
 //! | `socialstar/<run>/weights/target`     | the target network                     | binary `Weights` |
+//! | `socialstar/<run>/weights/average`    | the Polyak average (what checkpoints hold) | binary `Weights` |
 //! | `socialstar/<run>/replay/sample`      | queryable: n transitions               | binary `SampleRequest` → `SampleReply` |
 //! | `socialstar/<run>/eval`               | queryable: an evaluation               | JSON `EvalRequest` → `EvalReply` |
 //! | `socialstar/<run>/alive/<service>/<id>` | liveliness tokens                    | none |
@@ -159,7 +160,14 @@ pub fn weights_target(run: &str) -> String {
     format!("{PREFIX}/{run}/weights/target")
 }
 
-/// `socialstar/<run>/weights/*`: both networks' weights. `run` must have passed [`check_name`].
+/// `socialstar/<run>/weights/average`: the Polyak average of the online network, as the
+/// checkpoints hold it, published with each checkpoint. `run` must have passed [`check_name`].
+pub fn weights_average(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/weights/average")
+}
+
+/// `socialstar/<run>/weights/*`: every network's weights. `run` must have passed [`check_name`].
 pub fn weights_all(run: &str) -> String {
     debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
     format!("{PREFIX}/{run}/weights/*")
@@ -245,7 +253,7 @@ fn parse(key: &str) -> Option<Parsed<'_>> {
     let (kind, worker) = match (kind, a, b) {
         ("transitions", Some(w), None) if is_name(w) => ("transitions", Some(w)),
         ("episodes", Some(w), None) if is_name(w) => ("episodes", Some(w)),
-        ("weights", Some("policy" | "target"), None) => ("weights", None),
+        ("weights", Some("policy" | "target" | "average"), None) => ("weights", None),
         ("replay", Some("sample" | "priorities" | "demand"), None) => ("replay", None),
         ("replay", Some("stream"), Some(l)) if is_name(l) => ("replay", None),
         ("eval", None, None) => ("eval", None),
@@ -285,6 +293,7 @@ mod tests {
         assert_eq!(episodes_all("default"), "socialstar/default/episodes/*");
         assert_eq!(weights_policy("default"), "socialstar/default/weights/policy");
         assert_eq!(weights_target("default"), "socialstar/default/weights/target");
+        assert_eq!(weights_average("default"), "socialstar/default/weights/average");
         assert_eq!(replay_priorities("default"), "socialstar/default/replay/priorities");
         assert_eq!(replay_demand("default"), "socialstar/default/replay/demand");
         assert_eq!(replay_stream("default", "l1"), "socialstar/default/replay/stream/l1");
@@ -307,6 +316,7 @@ mod tests {
         assert_eq!(kind_of(&episodes(run, "w1")), "episodes");
         assert_eq!(kind_of(&weights_policy(run)), "weights");
         assert_eq!(kind_of(&weights_target(run)), "weights");
+        assert_eq!(kind_of(&weights_average(run)), "weights");
         assert_eq!(kind_of(&replay_sample(run)), "replay");
         assert_eq!(kind_of(&eval(run)), "eval");
         assert_eq!(kind_of(&alive(run, "learner", "0")), "alive");

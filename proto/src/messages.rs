@@ -85,10 +85,13 @@ pub enum WeightsKind {
     Policy,
     /// The target network V̂′ of the TD targets.
     Target,
+    /// The Polyak average of the online network, which checkpoints hold (published with each
+    /// checkpoint when `agent.dqn.polyak` > 0); its version is the policy version it was taken at.
+    Average,
 }
 
-/// A network's parameters as the learner publishes them on `keys::weights_policy(run)` or
-/// `keys::weights_target(run)`. Build one with [`Weights::new`], which computes the checksum;
+/// A network's parameters as the learner publishes them on `keys::weights_policy(run)`,
+/// `keys::weights_target(run)` or `keys::weights_average(run)`. Build one with [`Weights::new`], which computes the checksum;
 /// `decode` rejects a message whose checksum does not match its bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights {

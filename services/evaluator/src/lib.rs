@@ -6,8 +6,11 @@
 //! It takes every shipped scenario and every policy the command line takes (the baselines, and
 //! a learned policy with its shipped model or a checkpoint), so any row of `socialstar report`
 //! can be asked remotely with the same seeds and gets the same figures.
-//! It keeps the last few policy weights broadcast by the learner, so a query can name a version;
-//! and it periodically evaluates the newest weights, for Prometheus and an evaluation log.
+//! It keeps the last few policy weights broadcast by the learner, so a query can name a version,
+//! and the newest Polyak average the learner sends with each checkpoint (`…/weights/average`):
+//! what a checkpoint holds, so a query without a version or checkpoint runs it, and so does the
+//! periodic evaluation (Prometheus and an evaluation log). Without an average (the learner does
+//! not average) both take the newest online weights.
 //! Broadcast weights are those of the policy the cluster trains (`trained_policy`, by default
 //! the policy of the configured network layout): only that policy is ever run with them; any
 //! other learned policy uses its own model.
@@ -17,7 +20,7 @@ use prometheus::{GaugeVec, IntCounterVec, Opts, Registry};
 use serde::{Deserialize, Serialize};
 use socialstar_agent::registry;
 use socialstar_agent::train::AgentConfig;
-use socialstar_proto::{self as proto, keys, EvalLimits, EvalReply, EvalRequest, Weights};
+use socialstar_proto::{self as proto, keys, EvalLimits, EvalReply, EvalRequest, Weights, WeightsKind};
 use socialstar_runtime::ShutdownListener;
 use socialstar_sim::env::{Env, EnvConfig};
 use socialstar_sim::eval::{evaluate, Metrics};
@@ -34,7 +37,7 @@ use zenoh::Session;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvaluatorSettings {
-    /// Seconds between evaluations of the newest weights (0 = off).
+    /// Seconds between evaluations of the newest weights, the average if any (0 = off).
     pub periodic_every_s: f64,
     /// Scenario of the periodic evaluation.
     pub periodic_scenario: String,
@@ -109,8 +112,27 @@ impl EvaluatorMetrics {
     }
 }
 
-/// Policy weights received, by version.
-type Versions = Arc<Mutex<BTreeMap<u64, Arc<Vec<u8>>>>>;
+/// Weights received from the learner: the last few online versions (what the workers act with,
+/// named by `weights_version`), and the newest Polyak average with the policy version it was
+/// taken at (what the checkpoints hold; only when the learner averages).
+#[derive(Debug, Default)]
+pub struct Received {
+    pub online: BTreeMap<u64, Arc<Vec<u8>>>,
+    pub average: Option<(u64, Arc<Vec<u8>>)>,
+}
+
+impl Received {
+    /// The weights a query without a version or checkpoint runs: the average if one came,
+    /// else the newest online version; with `"average"` or `"online"` and the version.
+    pub fn newest(&self) -> Option<(&'static str, u64, Arc<Vec<u8>>)> {
+        match &self.average {
+            Some((v, bytes)) => Some(("average", *v, bytes.clone())),
+            None => self.online.iter().next_back().map(|(v, bytes)| ("online", *v, bytes.clone())),
+        }
+    }
+}
+
+type Versions = Arc<Mutex<Received>>;
 
 /// One evaluation as a query asks for it, after validation.
 pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest) -> Result<Metrics, String> {
@@ -147,7 +169,7 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
                     request.policy
                 ));
             }
-            let bytes = versions.lock().map_err(|_| "weights store poisoned".to_string())?.get(&v).cloned();
+            let bytes = versions.lock().map_err(|_| "weights store poisoned".to_string())?.online.get(&v).cloned();
             let bytes = bytes.ok_or_else(|| {
                 format!("weights version {v} is not held (the evaluator keeps the last {})", cfg.settings.keep_versions)
             })?;
@@ -160,9 +182,9 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
             registry::by_name(&request.policy, Some(Path::new(path)), &cfg.env, scale).map_err(|e| e.to_string())?
         }
         (None, None) => {
-            let newest = versions.lock().ok().and_then(|v| v.iter().next_back().map(|(_, b)| b.clone()));
+            let newest = versions.lock().ok().and_then(|v| v.newest());
             match newest {
-                Some(bytes) if request.policy == trained && registry::is_learned(&request.policy) => Box::new(
+                Some((_, _, bytes)) if request.policy == trained && registry::is_learned(&request.policy) => Box::new(
                     registry::from_bytes(
                         &request.policy,
                         &bytes,
@@ -190,23 +212,39 @@ pub async fn run(
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
     keys::check_name("run", &cfg.run)?;
-    let versions: Versions = Arc::new(Mutex::new(BTreeMap::new()));
+    let versions: Versions = Arc::new(Mutex::new(Received::default()));
     let (store, rejected, keep) = (versions.clone(), metrics.rejected.clone(), cfg.settings.keep_versions.max(1));
     let _weights = session
         .declare_subscriber(keys::weights_policy(&cfg.run))
         .callback(move |sample| match proto::decode::<Weights>(&sample.payload().to_bytes()) {
-            Ok(w) => {
-                if let Ok(mut map) = store.lock() {
-                    map.insert(w.version, Arc::new(w.safetensors));
-                    while map.len() > keep {
-                        map.pop_first();
+            Ok(w) if w.kind == WeightsKind::Policy => {
+                if let Ok(mut received) = store.lock() {
+                    received.online.insert(w.version, Arc::new(w.safetensors));
+                    while received.online.len() > keep {
+                        received.online.pop_first();
                     }
                 }
             }
+            Ok(_) => rejected.with_label_values(&["weights", "kind"]).inc(),
             Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
         })
         .await
         .map_err(|e| anyhow::anyhow!("declaring the weights subscriber: {e}"))?;
+    let (store, rejected) = (versions.clone(), metrics.rejected.clone());
+    let _average = session
+        .declare_subscriber(keys::weights_average(&cfg.run))
+        .callback(move |sample| match proto::decode::<Weights>(&sample.payload().to_bytes()) {
+            Ok(w) if w.kind == WeightsKind::Average => {
+                if let Ok(mut received) = store.lock() {
+                    // Delivery is ordered per publisher, but a restarted learner starts over.
+                    received.average = Some((w.version, Arc::new(w.safetensors)));
+                }
+            }
+            Ok(_) => rejected.with_label_values(&["weights", "kind"]).inc(),
+            Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
+        })
+        .await
+        .map_err(|e| anyhow::anyhow!("declaring the average weights subscriber: {e}"))?;
     let queryable = session
         .declare_queryable(keys::eval(&cfg.run))
         .await
@@ -247,12 +285,13 @@ pub async fn run(
                 }
             }
             _ = ticker.tick(), if period.is_some() => {
-                let newest = versions.lock().ok().and_then(|v| v.keys().next_back().copied());
-                let Some(version) = newest else { continue };
-                if last_periodic == Some(version) {
+                // What a checkpoint would hold now: the average if the learner sends one.
+                let newest = versions.lock().ok().and_then(|v| v.newest());
+                let Some((which, version, _)) = newest else { continue };
+                if last_periodic == Some((which, version)) {
                     continue;
                 }
-                last_periodic = Some(version);
+                last_periodic = Some((which, version));
                 let request = EvalRequest {
                     scenario: Some(cfg.settings.periodic_scenario.clone()),
                     scenario_toml: None,
@@ -260,13 +299,13 @@ pub async fn run(
                     episodes: cfg.settings.periodic_episodes,
                     seed: 1_000_000,
                     checkpoint: None,
-                    weights_version: Some(version),
+                    weights_version: (which == "online").then_some(version),
                 };
                 let (c, v) = (cfg.clone(), versions.clone());
                 if let Ok(Ok(m)) = tokio::task::spawn_blocking(move || answer(&c, &v, &request)).await {
                     metrics.success_rate.with_label_values(&[&m.scenario, &m.policy]).set(m.success_rate);
                     if let Some(path) = &cfg.settings.log_path {
-                        if let Err(e) = append_log(path, started.elapsed().as_secs_f64(), version, &m) {
+                        if let Err(e) = append_log(path, started.elapsed().as_secs_f64(), version, which, &m) {
                             tracing::warn!(error = %e, "could not write the evaluation log");
                         }
                     }
@@ -278,17 +317,20 @@ pub async fn run(
 }
 
 /// One row of the evaluation log: wall_s, weights_version, scenario, episodes, success,
-/// collision, timeout, nav time.
-fn append_log(path: &Path, wall_s: f64, version: u64, m: &Metrics) -> std::io::Result<()> {
+/// collision, timeout, nav time, and which weights (`average` or `online`).
+fn append_log(path: &Path, wall_s: f64, version: u64, which: &str, m: &Metrics) -> std::io::Result<()> {
     let new = !path.exists();
     let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
     if new {
-        writeln!(f, "wall_s,weights_version,scenario,episodes,success_rate,collision_rate,timeout_rate,nav_time_s")?;
+        writeln!(
+            f,
+            "wall_s,weights_version,scenario,episodes,success_rate,collision_rate,timeout_rate,nav_time_s,weights"
+        )?;
     }
     let nav = m.nav_time_s.map_or(String::new(), |n| format!("{:.3}", n.mean));
     writeln!(
         f,
-        "{wall_s:.1},{version},{},{},{},{},{},{nav}",
+        "{wall_s:.1},{version},{},{},{},{},{},{nav},{which}",
         m.scenario, m.episodes, m.success_rate, m.collision_rate, m.timeout_rate
     )
 }
@@ -320,7 +362,7 @@ mod tests {
     }
 
     fn no_weights() -> Versions {
-        Arc::new(Mutex::new(BTreeMap::new()))
+        Arc::new(Mutex::new(Received::default()))
     }
 
     /// What `socialstar report` runs can be asked remotely: every shipped scenario with every
@@ -357,7 +399,8 @@ mod tests {
     #[test]
     fn broadcast_weights_serve_only_the_trained_policy() {
         // Bytes that fit no network: a policy run with them fails, which shows who used them.
-        let v: Versions = Arc::new(Mutex::new(BTreeMap::from([(7, Arc::new(b"not safetensors".to_vec()))])));
+        let junk = Arc::new(b"not safetensors".to_vec());
+        let v: Versions = Arc::new(Mutex::new(Received { online: BTreeMap::from([(7, junk.clone())]), average: None }));
         let cfg = config();
         assert_eq!(cfg.trained_policy(), "social-astar", "the default layout's policy");
         let e = answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap_err();
@@ -372,5 +415,29 @@ mod tests {
         assert!(e.contains("not of `social-astar`"), "{e}");
         let e = answer(&cfg, &v, &versioned("orca")).unwrap_err();
         assert!(e.contains("needs a learned policy"), "{e}");
+    }
+
+    #[test]
+    fn without_a_version_the_average_is_run_and_versions_name_online_weights() {
+        let model = std::fs::read(registry::shipped_model("social-astar").expect("the shipped model")).unwrap();
+        let (good, junk) = (Arc::new(model), Arc::new(b"not safetensors".to_vec()));
+        let cfg = config();
+        // Online weights that run, an average that cannot: the default query takes the average.
+        let v: Versions = Arc::new(Mutex::new(Received {
+            online: BTreeMap::from([(7, good.clone())]),
+            average: Some((7, junk.clone())),
+        }));
+        assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some(("average", 7)));
+        let e = answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap_err();
+        assert!(e.contains("received weights"), "{e}");
+        let versioned = EvalRequest { weights_version: Some(7), ..request("paper_s1", "social-astar") };
+        assert_eq!(answer(&cfg, &v, &versioned).unwrap().policy, "social-astar");
+        // The other way round, and with no average the newest online version.
+        let v: Versions =
+            Arc::new(Mutex::new(Received { online: BTreeMap::from([(7, junk)]), average: Some((7, good)) }));
+        assert_eq!(answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap().policy, "social-astar");
+        v.lock().unwrap().average = None;
+        assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some(("online", 7)));
+        assert!(answer(&cfg, &v, &request("paper_s1", "social-astar")).is_err());
     }
 }

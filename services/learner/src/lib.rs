@@ -6,7 +6,9 @@
 //! them (TD(0) on V with a target network). Every K updates it publishes the policy weights on
 //! `…/weights/policy`, at every target reset (C updates) the target weights on
 //! `…/weights/target` — both with reliable, blocking delivery, since a dropped weights message
-//! would silently stall the workers — and every M updates (and at shutdown) a checkpoint. On
+//! would silently stall the workers — and every M updates (and at shutdown) a checkpoint. A
+//! checkpoint holds the Polyak average of the online network when `agent.dqn.polyak` > 0; the
+//! learner then publishes that average with it on `…/weights/average`, for the evaluator. On
 //! start it resumes from the latest checkpoint in its folder.
 
 use anyhow::{Context, Result};
@@ -155,6 +157,7 @@ pub async fn run(
     keys::check_name("run", &cfg.run)?;
     let policy_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_policy(&cfg.run)).await?;
     let target_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_target(&cfg.run)).await?;
+    let average_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_average(&cfg.run)).await?;
     let _token = session
         .liveliness()
         .declare_token(keys::alive(&cfg.run, "learner", &session.zid().to_string()))
@@ -239,7 +242,11 @@ pub async fn run(
     let version = current_version.clone();
     let updater = tokio::task::spawn_blocking(move || {
         train_loop(&cfg, rx, &stop3, &version, &metrics, &mut feedback, &mut |kind, bytes| {
-            let publisher = if kind == WeightsKind::Policy { &policy_pub } else { &target_pub };
+            let publisher = match kind {
+                WeightsKind::Policy => &policy_pub,
+                WeightsKind::Target => &target_pub,
+                WeightsKind::Average => &average_pub,
+            };
             publisher.put(bytes.to_vec()).wait().map_err(|e| anyhow::anyhow!("publishing weights: {e}"))
         })
     });
@@ -340,7 +347,11 @@ fn train_loop(
     let mut buf = Vec::new();
     let mut send =
         |kind: WeightsKind, version: u64, learner: &FastTrainer, env_steps: u64, buf: &mut Vec<u8>| -> Result<()> {
-            let net = if kind == WeightsKind::Policy { learner.online() } else { learner.target() };
+            let net = match kind {
+                WeightsKind::Policy => learner.online(),
+                WeightsKind::Target => learner.target(),
+                WeightsKind::Average => learner.averaged(),
+            };
             net.write_into(&save_net)?;
             let bytes = checkpoint::to_bytes(&save_net)?;
             proto::encode_into(&Weights::new(kind, version, learner.updates(), env_steps, bytes), buf);
@@ -414,11 +425,15 @@ fn train_loop(
             target_version += 1;
             send(WeightsKind::Target, target_version, &learner, env_steps, &mut buf)?;
         }
-        if s.checkpoint_every > 0 && learner.updates() % s.checkpoint_every == 0 {
+        let keep_now = s.keep_every > 0 && learner.updates() % s.keep_every == 0;
+        if keep_now || (s.checkpoint_every > 0 && learner.updates() % s.checkpoint_every == 0) {
             save(&learner, env_steps)?;
+            // The evaluator evaluates what the checkpoints hold.
+            if a.dqn.polyak > 0.0 {
+                send(WeightsKind::Average, policy_version, &learner, env_steps, &mut buf)?;
+            }
         }
-        if s.keep_every > 0 && learner.updates() % s.keep_every == 0 {
-            save(&learner, env_steps)?;
+        if keep_now {
             let kept = s.checkpoint_dir.join("kept");
             keep(&latest, &kept, learner.updates())?;
             if s.keep_limit > 0 {
