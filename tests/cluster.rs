@@ -173,11 +173,18 @@ fn garbage_payloads() -> Vec<(String, Vec<Vec<u8>>)> {
     let batch = socialstar_proto::encode(&sample_batch());
     let weights =
         socialstar_proto::encode(&Weights::new(WeightsKind::Policy, 1_000_000, 1, 1, b"not safetensors".to_vec()));
+    // Well-formed weights of the wrong kind for the key they are sent on.
+    let target =
+        socialstar_proto::encode(&Weights::new(WeightsKind::Target, 1_000_001, 1, 1, b"not safetensors".to_vec()));
     let junk = b"\x00\xffnot a frame at all \x13\x37".to_vec();
     let cut = |f: &Vec<u8>| f[..f.len() / 2].to_vec();
     vec![
         (keys::transitions(RUN, "w9"), vec![junk.clone(), cut(&batch), wrong_version(batch.clone()), Vec::new()]),
-        (keys::weights_policy(RUN), vec![junk.clone(), cut(&weights), wrong_version(weights.clone()), cut(&batch)]),
+        (
+            keys::weights_policy(RUN),
+            vec![junk.clone(), cut(&weights), wrong_version(weights.clone()), cut(&batch), target.clone()],
+        ),
+        (keys::weights_average(RUN), vec![junk.clone(), cut(&weights), weights.clone(), target]),
         (keys::episodes(RUN, "w9"), vec![junk.clone(), cut(&batch), wrong_version(batch.clone())]),
     ]
 }
@@ -322,6 +329,14 @@ fn cluster_trains_answers_and_survives_garbage() {
     };
     let base_replay = rejected("replay", "transitions").expect("step 5: replay /metrics");
     let base_w1 = rejected("w1", "weights").expect("step 5: w1 /metrics");
+    let base_eval = rejected("evaluator", "weights").expect("step 5: evaluator /metrics");
+    let wrong_kind = |name: &str| -> Option<f64> {
+        Some(metric(
+            &get(name)?,
+            "socialstar_rejected_messages_total",
+            &[("kind", "weights"), ("reason", "wrong_kind")],
+        ))
+    };
     let payloads = garbage_payloads();
     let send_garbage = || {
         rt.block_on(async {
@@ -342,12 +357,20 @@ fn cluster_trains_answers_and_survives_garbage() {
         })
     };
     // Re-sent each poll: a put that raced the session's route declarations may be lost.
-    wait_for("5a. rejected transitions counted by replay, rejected weights by w1", STEP, deadline, || {
-        send_garbage();
-        let r = rejected("replay", "transitions")?;
-        let w = rejected("w1", "weights")?;
-        (r > base_replay && w > base_w1).then_some(())
-    });
+    wait_for(
+        "5a. rejected transitions counted by replay, rejected weights by w1 and the evaluator",
+        STEP,
+        deadline,
+        || {
+            send_garbage();
+            let r = rejected("replay", "transitions")?;
+            let w = rejected("w1", "weights")?;
+            let e = rejected("evaluator", "weights")?;
+            // Weights of the wrong kind decode, and are still refused, by the worker and the evaluator.
+            let kinds = wrong_kind("w1")? > 0.0 && wrong_kind("evaluator")? > 0.0;
+            (r > base_replay && w > base_w1 && e > base_eval && kinds).then_some(())
+        },
+    );
     let w2 = rejected("w2", "weights").unwrap_or(0.0);
     eprintln!("[cluster test] w2 rejected weights: {w2}");
     // Give the services a moment of garbage-free running, bounded by a metric poll on each.

@@ -225,7 +225,7 @@ pub async fn run(
                     }
                 }
             }
-            Ok(_) => rejected.with_label_values(&["weights", "kind"]).inc(),
+            Ok(_) => rejected.with_label_values(&["weights", "wrong_kind"]).inc(),
             Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
         })
         .await
@@ -240,7 +240,7 @@ pub async fn run(
                     received.average = Some((w.version, Arc::new(w.safetensors)));
                 }
             }
-            Ok(_) => rejected.with_label_values(&["weights", "kind"]).inc(),
+            Ok(_) => rejected.with_label_values(&["weights", "wrong_kind"]).inc(),
             Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
         })
         .await

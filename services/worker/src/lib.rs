@@ -24,7 +24,9 @@ use socialstar_agent::fastnet::FastNet;
 use socialstar_agent::policy::ValuePolicy;
 use socialstar_agent::procedural;
 use socialstar_agent::train::AgentConfig;
-use socialstar_proto::{self as proto, keys, EpisodeSummary, Transition, TransitionBatch, TransitionItem, Weights};
+use socialstar_proto::{
+    self as proto, keys, EpisodeSummary, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind,
+};
 use socialstar_runtime::ShutdownListener;
 use socialstar_sim::env::{Env, EnvConfig, JointState, Outcome};
 use socialstar_sim::policy::baseline;
@@ -227,6 +229,9 @@ pub async fn run(
                 Ok(w) => w,
                 Err(e) => return rejected.with_label_values(&["weights", e.reason()]).inc(),
             };
+            if w.kind != WeightsKind::Policy {
+                return rejected.with_label_values(&["weights", "wrong_kind"]).inc();
+            }
             // Newer wins; an older one arriving late is dropped unread.
             let version = w.version;
             let newer = |slot: &Option<Received>| slot.as_ref().is_none_or(|old| version > old.header.version);
