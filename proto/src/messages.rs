@@ -91,8 +91,9 @@ pub enum WeightsKind {
 }
 
 /// A network's parameters as the learner publishes them on `keys::weights_policy(run)`,
-/// `keys::weights_target(run)` or `keys::weights_average(run)`. Build one with [`Weights::new`], which computes the checksum;
-/// `decode` rejects a message whose checksum does not match its bytes.
+/// `keys::weights_target(run)` or `keys::weights_average(run)`. Build one with
+/// [`Weights::new`], which computes the checksum; `decode` rejects a message whose checksum does
+/// not match its bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights {
     pub kind: WeightsKind,

@@ -122,13 +122,30 @@ pub struct Received {
 }
 
 impl Received {
-    /// The weights a query without a version or checkpoint runs: the average if one came,
-    /// else the newest online version; with `"average"` or `"online"` and the version.
-    pub fn newest(&self) -> Option<(&'static str, u64, Arc<Vec<u8>>)> {
+    /// The weights a query without a version or checkpoint runs: the average if one came
+    /// (`WeightsKind::Average`), else the newest online version (`WeightsKind::Policy`).
+    pub fn newest(&self) -> Option<(WeightsKind, u64, Arc<Vec<u8>>)> {
         match &self.average {
-            Some((v, bytes)) => Some(("average", *v, bytes.clone())),
-            None => self.online.iter().next_back().map(|(v, bytes)| ("online", *v, bytes.clone())),
+            Some((v, bytes)) => Some((WeightsKind::Average, *v, bytes.clone())),
+            None => self.online.iter().next_back().map(|(v, bytes)| (WeightsKind::Policy, *v, bytes.clone())),
         }
+    }
+
+    /// Stores received weights of `kind` (the kind the key carries); the online versions keep
+    /// the newest `keep`. Returns false for weights of another kind, which are not stored.
+    fn store(&mut self, kind: WeightsKind, w: Weights, keep: usize) -> bool {
+        match (kind, w.kind) {
+            (WeightsKind::Policy, WeightsKind::Policy) => {
+                self.online.insert(w.version, Arc::new(w.safetensors));
+                while self.online.len() > keep {
+                    self.online.pop_first();
+                }
+            }
+            // A restarted learner starts its versions over, so the last one received wins.
+            (WeightsKind::Average, WeightsKind::Average) => self.average = Some((w.version, Arc::new(w.safetensors))),
+            _ => return false,
+        }
+        true
     }
 }
 
@@ -213,38 +230,27 @@ pub async fn run(
 ) -> Result<()> {
     keys::check_name("run", &cfg.run)?;
     let versions: Versions = Arc::new(Mutex::new(Received::default()));
-    let (store, rejected, keep) = (versions.clone(), metrics.rejected.clone(), cfg.settings.keep_versions.max(1));
-    let _weights = session
-        .declare_subscriber(keys::weights_policy(&cfg.run))
-        .callback(move |sample| match proto::decode::<Weights>(&sample.payload().to_bytes()) {
-            Ok(w) if w.kind == WeightsKind::Policy => {
-                if let Ok(mut received) = store.lock() {
-                    received.online.insert(w.version, Arc::new(w.safetensors));
-                    while received.online.len() > keep {
-                        received.online.pop_first();
+    let keep = cfg.settings.keep_versions.max(1);
+    let mut subscribers = Vec::new();
+    for (kind, key) in
+        [(WeightsKind::Policy, keys::weights_policy(&cfg.run)), (WeightsKind::Average, keys::weights_average(&cfg.run))]
+    {
+        let (store, rejected) = (versions.clone(), metrics.rejected.clone());
+        let subscriber = session
+            .declare_subscriber(&key)
+            .callback(move |sample| match proto::decode::<Weights>(&sample.payload().to_bytes()) {
+                Ok(w) => {
+                    // (A poisoned store is no fault of the message.)
+                    if !store.lock().map_or(true, |mut received| received.store(kind, w, keep)) {
+                        rejected.with_label_values(&["weights", "wrong_kind"]).inc();
                     }
                 }
-            }
-            Ok(_) => rejected.with_label_values(&["weights", "wrong_kind"]).inc(),
-            Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring the weights subscriber: {e}"))?;
-    let (store, rejected) = (versions.clone(), metrics.rejected.clone());
-    let _average = session
-        .declare_subscriber(keys::weights_average(&cfg.run))
-        .callback(move |sample| match proto::decode::<Weights>(&sample.payload().to_bytes()) {
-            Ok(w) if w.kind == WeightsKind::Average => {
-                if let Ok(mut received) = store.lock() {
-                    // Delivery is ordered per publisher, but a restarted learner starts over.
-                    received.average = Some((w.version, Arc::new(w.safetensors)));
-                }
-            }
-            Ok(_) => rejected.with_label_values(&["weights", "wrong_kind"]).inc(),
-            Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
-        })
-        .await
-        .map_err(|e| anyhow::anyhow!("declaring the average weights subscriber: {e}"))?;
+                Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
+            })
+            .await
+            .map_err(|e| anyhow::anyhow!("declaring the subscriber of {key}: {e}"))?;
+        subscribers.push(subscriber);
+    }
     let queryable = session
         .declare_queryable(keys::eval(&cfg.run))
         .await
@@ -299,7 +305,7 @@ pub async fn run(
                     episodes: cfg.settings.periodic_episodes,
                     seed: 1_000_000,
                     checkpoint: None,
-                    weights_version: (which == "online").then_some(version),
+                    weights_version: (which == WeightsKind::Policy).then_some(version),
                 };
                 let (c, v) = (cfg.clone(), versions.clone());
                 if let Ok(Ok(m)) = tokio::task::spawn_blocking(move || answer(&c, &v, &request)).await {
@@ -318,7 +324,8 @@ pub async fn run(
 
 /// One row of the evaluation log: wall_s, weights_version, scenario, episodes, success,
 /// collision, timeout, nav time, and which weights (`average` or `online`).
-fn append_log(path: &Path, wall_s: f64, version: u64, which: &str, m: &Metrics) -> std::io::Result<()> {
+fn append_log(path: &Path, wall_s: f64, version: u64, which: WeightsKind, m: &Metrics) -> std::io::Result<()> {
+    let which = if which == WeightsKind::Average { "average" } else { "online" };
     let new = !path.exists();
     let mut f = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
     if new {
@@ -418,6 +425,24 @@ mod tests {
     }
 
     #[test]
+    fn each_key_stores_only_its_kind_and_the_online_versions_are_bounded() {
+        let w = |kind, version| Weights::new(kind, version, 0, 0, vec![version as u8]);
+        let mut r = Received::default();
+        for v in 1..=5 {
+            assert!(r.store(WeightsKind::Policy, w(WeightsKind::Policy, v), 3));
+        }
+        assert_eq!(r.online.keys().copied().collect::<Vec<_>>(), [3, 4, 5]);
+        assert!(!r.store(WeightsKind::Policy, w(WeightsKind::Target, 9), 3));
+        assert!(!r.store(WeightsKind::Policy, w(WeightsKind::Average, 9), 3));
+        assert!(!r.store(WeightsKind::Average, w(WeightsKind::Policy, 9), 3));
+        assert_eq!((r.online.len(), r.average.is_none()), (3, true));
+        assert!(r.store(WeightsKind::Average, w(WeightsKind::Average, 8), 3));
+        // A restarted learner's lower version still replaces the average.
+        assert!(r.store(WeightsKind::Average, w(WeightsKind::Average, 2), 3));
+        assert_eq!(r.newest().map(|(k, v, b)| (k, v, b[0])), Some((WeightsKind::Average, 2, 2)));
+    }
+
+    #[test]
     fn without_a_version_the_average_is_run_and_versions_name_online_weights() {
         let model = std::fs::read(registry::shipped_model("social-astar").expect("the shipped model")).unwrap();
         let (good, junk) = (Arc::new(model), Arc::new(b"not safetensors".to_vec()));
@@ -427,7 +452,7 @@ mod tests {
             online: BTreeMap::from([(7, good.clone())]),
             average: Some((7, junk.clone())),
         }));
-        assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some(("average", 7)));
+        assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some((WeightsKind::Average, 7)));
         let e = answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap_err();
         assert!(e.contains("received weights"), "{e}");
         let versioned = EvalRequest { weights_version: Some(7), ..request("paper_s1", "social-astar") };
@@ -437,7 +462,7 @@ mod tests {
             Arc::new(Mutex::new(Received { online: BTreeMap::from([(7, junk)]), average: Some((7, good)) }));
         assert_eq!(answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap().policy, "social-astar");
         v.lock().unwrap().average = None;
-        assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some(("online", 7)));
+        assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some((WeightsKind::Policy, 7)));
         assert!(answer(&cfg, &v, &request("paper_s1", "social-astar")).is_err());
     }
 }
