@@ -8,6 +8,7 @@ mod policies;
 mod query;
 mod report;
 mod selection;
+mod suite;
 mod train;
 mod train_cluster;
 
@@ -32,6 +33,8 @@ enum Command {
     Query(query::QueryArgs),
     /// The paper's evaluation for every policy: Tables 2–5, figures and index.md.
     Report(report::ReportArgs),
+    /// Every policy on every scenario family's test layouts, with Social A*'s bars.
+    Suite(suite::SuiteArgs),
     #[command(flatten)]
     Service(cluster::Service),
 }
@@ -44,6 +47,7 @@ fn main() -> ExitCode {
         Command::Eval(args) => eval::run(args),
         Command::Query(args) => query::run(args),
         Command::Report(args) => report::run(args),
+        Command::Suite(args) => suite::run(args),
         Command::Service(s) => cluster::run(s),
     };
     match result {

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// The report's policies in column order: (command-line name, the paper's name).
-const POLICIES: [(&str, &str); 6] = [
+pub(crate) const POLICIES: [(&str, &str); 6] = [
     ("social-astar", "Social A*"),
     ("sarl-star", "SARL*"),
     ("iarl", "IARL"),
@@ -52,12 +52,12 @@ pub struct ReportArgs {
 
 /// One `--checkpoint POLICY=FILE`.
 #[derive(Debug, Clone)]
-struct CheckpointArg {
-    policy: String,
-    path: PathBuf,
+pub(crate) struct CheckpointArg {
+    pub(crate) policy: String,
+    pub(crate) path: PathBuf,
 }
 
-fn parse_checkpoint(s: &str) -> Result<CheckpointArg, String> {
+pub(crate) fn parse_checkpoint(s: &str) -> Result<CheckpointArg, String> {
     match s.split_once('=') {
         Some((policy, path)) if !policy.trim().is_empty() && !path.is_empty() => {
             Ok(CheckpointArg { policy: policy.trim().to_string(), path: PathBuf::from(path) })
@@ -119,7 +119,7 @@ pub fn run(args: ReportArgs) -> Result<()> {
 
 /// Refuses a `--checkpoint` for an unknown, reserved or non-learned policy, twice the same
 /// policy, or a file that is not there — before any episode runs.
-fn check_checkpoints(checkpoints: &[CheckpointArg]) -> Result<()> {
+pub(crate) fn check_checkpoints(checkpoints: &[CheckpointArg]) -> Result<()> {
     for (i, c) in checkpoints.iter().enumerate() {
         if checkpoints[..i].iter().any(|d| d.policy == c.policy) {
             bail!("--checkpoint given twice for `{}`", c.policy);
@@ -141,7 +141,7 @@ fn check_checkpoints(checkpoints: &[CheckpointArg]) -> Result<()> {
 }
 
 /// Whether `name` runs, and with which model.
-fn resolve(name: &str, given: Option<&Path>, cfg: &Config) -> Result<PolicyStatus> {
+pub(crate) fn resolve(name: &str, given: Option<&Path>, cfg: &Config) -> Result<PolicyStatus> {
     if BASELINES.contains(&name) {
         return Ok(PolicyStatus::Available { factory: factory(name, None, cfg), model: None });
     }

@@ -6,6 +6,7 @@
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 use socialstar_sim::crowd::{Behavior, CrowdModelKind};
+use socialstar_sim::families::{Family, Split, Spread};
 use socialstar_sim::scenario::{
     CrowdSpec, GeneratorKind, GeneratorSpec, HumanSpec, Kinematics, MapSpec, ObstacleSpec, RobotSpec, Scenario,
     ScenarioLimits, ScenarioSpec,
@@ -35,7 +36,16 @@ pub struct ProceduralConfig {
     pub short_share: f64,
     /// Largest observation noise std (m, m/s); each scenario draws from [0, this].
     pub max_noise: f64,
+    /// Share of situations drawn from the scenario families' wide spread (corridors with
+    /// counter-flow and overtaking, doors crossed both ways, L-turns, standing groups), from
+    /// their training split: layouts the suite never tests, with ranges wider than its own.
+    pub family_share: f64,
 }
+
+/// The families the training mix draws from. The circle and square crossings are already in
+/// the mix through CrowdNav's generators; the paper's scenarios are never trained on.
+pub const TRAINING_FAMILIES: [Family; 5] =
+    [Family::Corridor, Family::Overtaking, Family::Door, Family::Corner, Family::Groups];
 
 impl Default for ProceduralConfig {
     fn default() -> Self {
@@ -48,6 +58,7 @@ impl Default for ProceduralConfig {
             circle_share: 0.35,
             short_share: 0.3,
             max_noise: 0.1,
+            family_share: 0.0,
         }
     }
 }
@@ -68,6 +79,7 @@ impl ProceduralConfig {
             ("obstacle_share", self.obstacle_share),
             ("circle_share", self.circle_share),
             ("short_share", self.short_share),
+            ("family_share", self.family_share),
         ] {
             if !(0.0..=1.0).contains(&v) {
                 return Err(format!("`procedural.{k}` must be in [0, 1], got {v}"));
@@ -167,6 +179,23 @@ fn obstacles(rng: &mut impl Rng, start: [f64; 2], goal: [f64; 2]) -> Vec<Obstacl
 
 /// One random training scenario, drawn from `rng`.
 pub fn sample(cfg: &ProceduralConfig, rng: &mut impl Rng) -> Scenario {
+    sample_from(cfg, rng, Split::Train)
+}
+
+/// One random validation scenario: the training mix, but family layouts come from their
+/// validation split.
+pub fn sample_for_validation(cfg: &ProceduralConfig, rng: &mut impl Rng) -> Scenario {
+    sample_from(cfg, rng, Split::Validation)
+}
+
+fn sample_from(cfg: &ProceduralConfig, rng: &mut impl Rng, split: Split) -> Scenario {
+    if cfg.family_share > 0.0 && rng.random_bool(cfg.family_share) {
+        let family = TRAINING_FAMILIES[rng.random_range(0..TRAINING_FAMILIES.len())];
+        // A layout that cannot be drawn (never seen in the tests) falls back to the rooms below.
+        if let Ok(s) = family.scenario(split, rng.random_range(0..Split::SPAN), Spread::Wide) {
+            return s;
+        }
+    }
     loop {
         if let Ok(s) = try_sample(cfg, rng) {
             return s;

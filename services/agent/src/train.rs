@@ -280,7 +280,7 @@ impl ValidationSet {
         let mut rng = ChaCha8Rng::seed_from_u64(0x5eed_0000_0000_0001 ^ cfg.train.seed ^ (k << 40));
         let offset = k * ROUND_SEEDS;
         for i in 0..cfg.train.validation_scenarios {
-            let s = procedural::sample(&cfg.train.procedural, &mut rng);
+            let s = procedural::sample_for_validation(&cfg.train.procedural, &mut rng);
             cases.push((Env::new(s, *env_cfg)?, vec![2_000_000 + offset + i as u64]));
         }
         for name in &cfg.train.validation_named {

@@ -26,7 +26,6 @@ use std::fmt::Write as _;
 #[cfg(test)]
 use std::path::Path;
 use std::path::PathBuf;
-use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use socialstar_sim::env::{Env, EnvConfig, Outcome};
 use socialstar_sim::eval::{run_episode, EpisodeRecord, Metrics, Trajectory};
@@ -193,48 +192,17 @@ pub fn write_report(spec: &ReportSpec) -> Result<ReportOutcome, ReportError> {
 
 /// Runs `jobs` on `spec.threads` threads; the records come back in job order.
 fn run_jobs(spec: &ReportSpec, scenarios: &[Scenario], jobs: &[Job]) -> Result<Vec<EpisodeRecord>, ReportError> {
-    let next = AtomicUsize::new(0);
-    let failed = AtomicBool::new(false);
-    let threads = spec.threads.clamp(1, jobs.len().max(1));
-    let worker = || {
-        let mut envs: Vec<Option<Env>> = (0..scenarios.len()).map(|_| None).collect();
-        let mut policies: Vec<Option<Box<dyn Policy + Send>>> = (0..spec.policies.len()).map(|_| None).collect();
-        let mut done = Vec::new();
-        while !failed.load(Ordering::Relaxed) {
-            let i = next.fetch_add(1, Ordering::Relaxed);
-            let Some(job) = jobs.get(i) else { break };
-            let result = run_job(spec, scenarios, job, &mut envs, &mut policies);
-            if result.is_err() {
-                failed.store(true, Ordering::Relaxed);
-            }
-            done.push((i, result));
-        }
-        done
+    type Cache = (Vec<Option<Env>>, Vec<Option<Box<dyn Policy + Send>>>);
+    let init = || -> Cache {
+        ((0..scenarios.len()).map(|_| None).collect(), (0..spec.policies.len()).map(|_| None).collect())
     };
-    let finished: Vec<_> = std::thread::scope(|s| {
-        let handles: Vec<_> = (0..threads).map(|_| s.spawn(worker)).collect();
-        handles.into_iter().map(|h| h.join()).collect()
-    });
-    let mut slots: Vec<Option<EpisodeRecord>> = vec![None; jobs.len()];
-    let mut first_error: Option<(usize, ReportError)> = None;
-    for part in finished {
-        let part = part.map_err(|_| ReportError::Invalid("an episode thread panicked".into()))?;
-        for (i, result) in part {
-            match result {
-                Ok(r) => slots[i] = Some(r),
-                // The lowest job's error, so that the message does not depend on the threads.
-                Err(e) if first_error.as_ref().is_none_or(|(j, _)| i < *j) => first_error = Some((i, e)),
-                Err(_) => {}
-            }
-        }
-    }
-    if let Some((_, e)) = first_error {
-        return Err(e);
-    }
-    slots
-        .into_iter()
-        .collect::<Option<Vec<_>>>()
-        .ok_or_else(|| ReportError::Invalid("an episode was not run (internal error)".into()))
+    crate::jobs::run_in_order(
+        spec.threads,
+        jobs,
+        init,
+        |job, (envs, policies): &mut Cache| run_job(spec, scenarios, job, envs, policies),
+        || ReportError::Invalid("an episode thread panicked".into()),
+    )
 }
 
 fn run_job(
@@ -319,7 +287,7 @@ fn mean_path(records: &[EpisodeRecord]) -> Option<f64> {
 }
 
 /// A run's legend label: its outcome and time.
-fn run_label(prefix: &str, r: &EpisodeRecord) -> String {
+pub(crate) fn run_label(prefix: &str, r: &EpisodeRecord) -> String {
     match r.nav_time_s {
         Some(t) => format!("{prefix}: success, {t:.1} s"),
         None => {
@@ -330,7 +298,7 @@ fn run_label(prefix: &str, r: &EpisodeRecord) -> String {
 }
 
 /// File-name form of a policy name.
-fn slug(name: &str) -> String {
+pub(crate) fn slug(name: &str) -> String {
     name.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect()
 }
 
@@ -1266,6 +1234,12 @@ mod tests {
             discomfort_steps: 0,
             discounted_return: 0.0,
             total_reward: 0.0,
+            shortest_path_m: 8.0,
+            spl: if time.is_some() { 1.0 } else { 0.0 },
+            personal_space_steps: 80,
+            stopped_steps: 0,
+            stopped_s: 0.0,
+            path_irregularity: Some(0.0),
             trajectory: None,
         }
     }

@@ -34,8 +34,10 @@ pub mod comparison;
 mod error;
 pub mod figures;
 mod geom;
+mod jobs;
 pub mod paper;
 mod style;
+pub mod suite;
 pub mod table;
 pub mod train_log;
 

@@ -51,8 +51,54 @@ pub struct EpisodeRecord {
     pub discounted_return: f64,
     /// Σ_t r_t.
     pub total_reward: f64,
+    /// The A* path length from the start to the goal (m): the shortest way SPL compares with.
+    #[serde(default)]
+    pub shortest_path_m: f64,
+    /// Success weighted by path length: shortest / max(path, shortest) if it succeeded, else 0.
+    #[serde(default)]
+    pub spl: f64,
+    /// Steps in which nobody came within [`PERSONAL_SPACE_M`] (edge to edge).
+    #[serde(default)]
+    pub personal_space_steps: usize,
+    /// Steps in which the robot moved slower than [`STOPPED_SPEED`] (standing or turning in place).
+    #[serde(default)]
+    pub stopped_steps: usize,
+    /// The same in seconds.
+    #[serde(default)]
+    pub stopped_s: f64,
+    /// Heading change beyond what the A* path needs, per metre travelled (rad/m); `None` for a
+    /// path under 0.5 m.
+    #[serde(default)]
+    pub path_irregularity: Option<f64>,
     #[serde(skip)]
     pub trajectory: Option<Trajectory>,
+}
+
+/// Personal space (m, edge to edge): a step keeps it when nobody comes closer.
+pub const PERSONAL_SPACE_M: f64 = 0.5;
+/// Below this speed over a step (m/s) the robot counts as stopped (freezing).
+pub const STOPPED_SPEED: f64 = 0.05;
+
+/// The turning an A* path from `pos` (heading `heading`) needs: from the heading onto the first
+/// leg of the line-of-sight-smoothed path, then at each of its corners (rad).
+fn required_turning(env: &Env, pos: Vec2, heading: f64) -> f64 {
+    let field = &env.world().field;
+    let mut cells = Vec::new();
+    field.path_from(pos, f64::INFINITY, &mut cells);
+    let mut points = vec![pos];
+    points.extend(crate::grid::smooth_path(field.grid(), &cells));
+    let mut turning = 0.0;
+    let mut last = heading;
+    for w in points.windows(2) {
+        let d = w[1] - w[0];
+        if d.norm() < 1e-6 {
+            continue;
+        }
+        let dir = d.y.atan2(d.x);
+        turning += crate::geometry::wrap_angle(dir - last).abs();
+        last = dir;
+    }
+    turning
 }
 
 /// Runs one episode of `policy` in `env` with `seed`; keeps the trajectory if `record`.
@@ -93,17 +139,29 @@ pub fn run_episode(env: &mut Env, policy: &mut dyn Policy, seed: u64, record: bo
     };
     snapshot(env, &mut trajectory);
     let has_humans = !env.humans().is_empty();
+    let shortest = env.observation().d_g;
+    let needed_turn = required_turning(env, env.robot().pos, env.robot().heading);
+    let dt = env.world().dt;
     let (mut path, mut min_edge, mut min_center) = (0.0, f64::INFINITY, f64::INFINITY);
     let (mut ret, mut total, mut weight, mut discomfort_steps) = (0.0, 0.0, 1.0, 0);
+    let (mut personal_space_steps, mut stopped_steps, mut turning) = (0, 0, 0.0);
     loop {
-        let before = env.robot().pos;
+        let (before, heading) = (env.robot().pos, env.robot().heading);
         let action = policy.act(env.observation(), env.world());
         let step = env.step(action);
-        path += (env.robot().pos - before).norm();
+        let moved = (env.robot().pos - before).norm();
+        path += moved;
+        turning += crate::geometry::wrap_angle(env.robot().heading - heading).abs();
         min_edge = min_edge.min(step.info.d_min);
         min_center = min_center.min(step.info.d_min_center);
         if step.info.d_min < discomfort {
             discomfort_steps += 1;
+        }
+        if step.info.d_min >= PERSONAL_SPACE_M {
+            personal_space_steps += 1;
+        }
+        if moved < STOPPED_SPEED * dt {
+            stopped_steps += 1;
         }
         ret += weight * step.reward;
         total += step.reward;
@@ -114,6 +172,7 @@ pub fn run_episode(env: &mut Env, policy: &mut dyn Policy, seed: u64, record: bo
         }
     }
     let outcome = env.outcome();
+    let spl = if outcome == Outcome::Success { shortest / path.max(shortest).max(1e-9) } else { 0.0 };
     Ok(EpisodeRecord {
         seed,
         outcome,
@@ -125,6 +184,12 @@ pub fn run_episode(env: &mut Env, policy: &mut dyn Policy, seed: u64, record: bo
         discomfort_steps,
         discounted_return: ret,
         total_reward: total,
+        shortest_path_m: shortest,
+        spl,
+        personal_space_steps,
+        stopped_steps,
+        stopped_s: stopped_steps as f64 * dt,
+        path_irregularity: (path >= 0.5).then(|| (turning - needed_turn).max(0.0) / path),
         trajectory,
     })
 }
@@ -170,6 +235,21 @@ pub struct Metrics {
     pub discomfort_frequency: f64,
     /// Mean over episodes.
     pub discounted_return: Option<f64>,
+    /// Success weighted by path length, mean over all episodes (Anderson et al. 2018).
+    #[serde(default)]
+    pub spl: f64,
+    /// Steps in which nobody came within 0.5 m (edge to edge), over all steps.
+    #[serde(default)]
+    pub personal_space_compliance: f64,
+    /// Steps the robot stood still or turned in place (< 0.05 m/s), over all steps.
+    #[serde(default)]
+    pub stopped_share: f64,
+    /// Seconds stopped per episode.
+    #[serde(default)]
+    pub stopped_s: Option<MeanStd>,
+    /// Unneeded turning per metre (rad/m), over episodes that moved at least 0.5 m.
+    #[serde(default)]
+    pub path_irregularity: Option<MeanStd>,
     /// Every episode's record (its trajectory is not serialised).
     pub per_episode: Vec<EpisodeRecord>,
 }
@@ -187,6 +267,9 @@ impl Metrics {
         };
         let steps: usize = records.iter().map(|r| r.steps).sum();
         let discomfort: usize = records.iter().map(|r| r.discomfort_steps).sum();
+        let share = |count: usize| if steps == 0 { 0.0 } else { count as f64 / steps as f64 };
+        let personal: usize = records.iter().map(|r| r.personal_space_steps).sum();
+        let stopped: usize = records.iter().map(|r| r.stopped_steps).sum();
         Self {
             scenario: scenario.to_string(),
             policy: policy.to_string(),
@@ -201,6 +284,11 @@ impl Metrics {
             min_center_distance_m: MeanStd::of(records.iter().filter_map(|r| r.min_center_distance_m)),
             discomfort_frequency: if steps == 0 { 0.0 } else { discomfort as f64 / steps as f64 },
             discounted_return: MeanStd::of(records.iter().map(|r| r.discounted_return)).map(|m| m.mean),
+            spl: if n == 0 { 0.0 } else { records.iter().map(|r| r.spl).sum::<f64>() / n as f64 },
+            personal_space_compliance: share(personal),
+            stopped_share: share(stopped),
+            stopped_s: MeanStd::of(records.iter().map(|r| r.stopped_s)),
+            path_irregularity: MeanStd::of(records.iter().filter_map(|r| r.path_irregularity)),
             per_episode: records.iter().map(|r| EpisodeRecord { trajectory: None, ..r.clone() }).collect(),
         }
     }

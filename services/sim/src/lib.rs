@@ -12,6 +12,7 @@ pub mod obstacles;
 pub use geometry::Vec2;
 pub mod env;
 pub mod eval;
+pub mod families;
 pub mod grid;
 pub mod policy;
 pub mod robot;
