@@ -21,7 +21,18 @@ fn text(bytes: &[u8]) -> String {
 }
 
 fn report(out: &Path, circle_episodes: &str, extra: &[&str]) -> Output {
-    let mut args = vec!["report", "--out", out.to_str().unwrap(), "--circle-episodes", circle_episodes];
+    // The suite and the start sweep at their smallest: their own tests check them in full.
+    let mut args = vec![
+        "report",
+        "--out",
+        out.to_str().unwrap(),
+        "--circle-episodes",
+        circle_episodes,
+        "--suite-seeds",
+        "1",
+        "--sweep-layouts",
+        "1",
+    ];
     args.extend_from_slice(extra);
     socialstar(&args)
 }
@@ -69,7 +80,9 @@ fn report_has_the_papers_tables_runs_every_policy_and_is_deterministic() {
     let o2 = report(&b, "4", &["--threads", "1"]);
     assert!(o2.status.success(), "{}", text(&o2.stderr));
     let stdout = text(&o.stdout);
-    assert!(stdout.contains("paper_s1: minimum distance, edge to edge"), "{stdout}");
+    assert!(stdout.contains("circle_crossing: success over 4 episodes"), "{stdout}");
+    assert!(stdout.contains("paper_s3: longest trial"), "{stdout}");
+    assert!(stdout.contains("scenario families: every bar of the suite"), "{stdout}");
 
     // Byte-identical, whatever the thread count and the output folder.
     let (fa, fb) = (files(&a), files(&b));
@@ -207,7 +220,13 @@ fn report_has_the_papers_tables_runs_every_policy_and_is_deterministic() {
         assert!(index.contains("**Not decided: SARL\\* is not available (no model shipped).**"), "{index}");
     }
     assert!(index.contains("reserved, not built in this version"));
-    assert!(index.contains("Quality bar (issue 5)") && index.contains("met"));
+    assert!(index.contains("Quality bar (issue 7)") && index.contains("met"));
+    assert!(index.contains("## Scenario families (`socialstar suite`)") && index.contains("suite/suite.md"));
+    assert!(index.contains("## Start-position sweep (paper_s1)"), "{index}");
+    for f in ["suite/suite.md", "suite/suite.csv", "suite/figures/suite-door.svg", "start_sweep.csv"] {
+        assert!(fa.contains_key(Path::new(f)), "no {f}");
+    }
+    assert!(fa.contains_key(Path::new("figures/paper_s1-start-sweep-social-astar.svg")));
     assert!(!index.contains(dir.path().to_str().unwrap()), "the output folder leaks into index.md");
     for path in fa.keys().filter(|p| p.starts_with("figures")) {
         let svg = text(&fa[path]);
@@ -275,6 +294,8 @@ fn bad_flags_exit_non_zero_naming_what_is_wrong() {
         (vec!["--checkpoint", "iarl=x.safetensors"], vec!["iarl", "not built"]),
         (vec!["--circle-episodes", "0"], vec!["--circle-episodes"]),
         (vec!["--threads", "0"], vec!["--threads"]),
+        (vec!["--suite-seeds", "100001"], vec!["--suite-seeds"]),
+        (vec!["--sweep-layouts", "1001"], vec!["--sweep-layouts"]),
     ];
     for (args, needles) in cases {
         let mut all = vec!["report", "--out", out.to_str().unwrap()];

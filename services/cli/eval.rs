@@ -4,15 +4,20 @@ use crate::config::Config;
 use anyhow::{bail, Context, Result};
 use clap::Args;
 use socialstar_sim::env::{Env, Outcome};
-use socialstar_sim::eval::{evaluate, Metrics};
+use socialstar_sim::eval::{evaluate, run_episode, Metrics};
+use socialstar_sim::families::{Split, Spread};
 use socialstar_sim::scenario::Scenario;
 use std::path::PathBuf;
 
 #[derive(Debug, Args)]
 pub struct EvalArgs {
     /// A scenario file, or a shipped scenario's name (paper_s1 … paper_s4, circle_crossing, …).
+    #[arg(long, required_unless_present = "family", conflicts_with = "family")]
+    scenario: Option<String>,
+    /// A scenario family of `socialstar suite` instead (`socialstar suite --list`): episode i
+    /// runs test layout S + i with seed S + i, exactly as the suite does.
     #[arg(long)]
-    scenario: String,
+    family: Option<String>,
     /// social-astar, sarl-star, iarl, orca, sfm or astar-follow.
     #[arg(long)]
     policy: String,
@@ -41,12 +46,34 @@ pub fn run(args: EvalArgs) -> Result<()> {
         bail!("--episodes must be in 1..=100000, got {}", args.episodes);
     }
     let cfg = Config::load(args.config.as_deref())?;
-    let scenario = Scenario::load(&args.scenario).context("loading the scenario")?;
     let mut policy = crate::policies::by_name(&args.policy, args.checkpoint.as_deref(), &cfg)?;
+    let (scenario, records) = match (&args.scenario, &args.family) {
+        (Some(path), _) => {
+            let scenario = Scenario::load(path).context("loading the scenario")?;
+            let mut env = Env::new(scenario.clone(), cfg.env).context("building the environment")?;
+            let records = evaluate(&mut env, policy.as_mut(), args.episodes, args.seed, args.draw)?;
+            (scenario, records)
+        }
+        (None, Some(family)) => {
+            let family = crate::suite::families(std::slice::from_ref(family))?[0];
+            let mut records = Vec::with_capacity(args.episodes);
+            let mut first = None;
+            for i in 0..args.episodes as u64 {
+                let index = args.seed.wrapping_add(i);
+                let scenario = family
+                    .scenario(Split::Test, index, Spread::Test)
+                    .with_context(|| format!("drawing layout {index} of {}", family.name()))?;
+                let mut env = Env::new(scenario.clone(), cfg.env).context("building the environment")?;
+                // Only the first layout is drawn: the others have other walls.
+                records.push(run_episode(&mut env, policy.as_mut(), index, i == 0 && args.draw > 0)?);
+                first.get_or_insert(scenario);
+            }
+            (first.context("no episode")?, records)
+        }
+        (None, None) => bail!("give --scenario or --family"),
+    };
     let name = scenario.spec.name.clone();
     let out = args.out.unwrap_or_else(|| PathBuf::from(format!("runs/eval/{name}-{}", args.policy)));
-    let mut env = Env::new(scenario.clone(), cfg.env).context("building the environment")?;
-    let records = evaluate(&mut env, policy.as_mut(), args.episodes, args.seed, args.draw)?;
     let metrics = Metrics::summarize(&name, &args.policy, args.seed, &records);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let metrics_path = out.join("metrics.json");

@@ -42,6 +42,12 @@ pub struct ReportArgs {
     /// Episodes on circle_crossing for the summary table (fewer for a quick look).
     #[arg(long, default_value_t = comparison::DEFAULT_CIRCLE_EPISODES)]
     circle_episodes: usize,
+    /// Test layouts per scenario family in the report's run of `socialstar suite` (0: skip it).
+    #[arg(long, default_value_t = socialstar_report::suite::DEFAULT_SEEDS)]
+    suite_seeds: usize,
+    /// Episodes per start position of the paper_s1 start sweep (0: skip it).
+    #[arg(long, default_value_t = 10)]
+    sweep_layouts: usize,
     /// Threads running episodes (default: one per core). The outputs do not depend on it.
     #[arg(long)]
     threads: Option<usize>,
@@ -72,11 +78,13 @@ pub fn run(args: ReportArgs) -> Result<()> {
     if args.circle_episodes == 0 || args.circle_episodes > max {
         bail!("--circle-episodes must be in 1..={max}, got {}", args.circle_episodes);
     }
-    let threads = match args.threads {
-        Some(n) if (1..=256).contains(&n) => n,
-        Some(n) => bail!("--threads must be in 1..=256, got {n}"),
-        None => std::thread::available_parallelism().map_or(2, |n| n.get()),
-    };
+    let threads = crate::suite::threads(args.threads)?;
+    if args.suite_seeds > socialstar_report::suite::MAX_SEEDS {
+        bail!("--suite-seeds must be at most {}, got {}", socialstar_report::suite::MAX_SEEDS, args.suite_seeds);
+    }
+    if args.sweep_layouts > 1000 {
+        bail!("--sweep-layouts must be at most 1000, got {}", args.sweep_layouts);
+    }
     let cfg = Config::load(args.config.as_deref())?;
     check_checkpoints(&args.checkpoints)?;
     let mut policies = Vec::new();
@@ -91,6 +99,8 @@ pub fn run(args: ReportArgs) -> Result<()> {
         threads,
         env: cfg.env,
         policies,
+        suite_seeds: args.suite_seeds,
+        sweep_layouts: args.sweep_layouts,
         command: command_line(&args),
     };
     let outcome = comparison::write_report(&spec).context("writing the report")?;
@@ -205,8 +215,8 @@ pub(crate) fn resolve(name: &str, given: Option<&Path>, cfg: &Config) -> Result<
 
 /// A factory building `name` (with `checkpoint` for a learned one) under this run's config.
 fn factory(name: &str, checkpoint: Option<PathBuf>, cfg: &Config) -> PolicyFactory {
-    let (name, env, scale) = (name.to_string(), cfg.env, cfg.agent.dqn.reward_scale);
-    Box::new(move || registry::by_name(&name, checkpoint.as_deref(), &env, scale).map_err(|e| e.to_string()))
+    let (name, env, opts) = (name.to_string(), cfg.env, registry::PolicyOptions::of(&cfg.agent));
+    Box::new(move || registry::by_name(&name, checkpoint.as_deref(), &env, opts).map_err(|e| e.to_string()))
 }
 
 /// The command that makes the same report, for index.md: no --out and no --threads (neither
@@ -221,6 +231,8 @@ fn command_line(args: &ReportArgs) -> String {
     }
     parts.push(format!("--seed {}", args.seed));
     parts.push(format!("--circle-episodes {}", args.circle_episodes));
+    parts.push(format!("--suite-seeds {}", args.suite_seeds));
+    parts.push(format!("--sweep-layouts {}", args.sweep_layouts));
     parts.join(" ")
 }
 

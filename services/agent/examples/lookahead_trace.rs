@@ -11,6 +11,7 @@
 
 use socialstar_agent::registry;
 use socialstar_sim::env::Env;
+use socialstar_sim::families::{Family, Split, Spread};
 use socialstar_sim::policy::Policy;
 use socialstar_sim::scenario::Scenario;
 
@@ -25,12 +26,21 @@ fn main() {
 fn run() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let [path, scenario, seed, rest @ ..] = args.as_slice() else {
-        return Err("usage: lookahead_trace CHECKPOINT SCENARIO SEED [FIRST_STEP]".into());
+        return Err("usage: lookahead_trace CHECKPOINT SCENARIO|FAMILY#LAYOUT SEED [FIRST_STEP]".into());
     };
     let seed: u64 = seed.parse().map_err(|e| format!("SEED `{seed}`: {e}"))?;
     let first: usize = rest.first().map_or(Ok(0), |s| s.parse()).map_err(|e| format!("FIRST_STEP: {e}"))?;
     let (mut policy, env_cfg) = registry::load_as_trained(path.as_ref())?;
-    let mut env = Env::new(Scenario::load(scenario)?, env_cfg)?;
+    // `door#24`: test layout 24 of a suite family; anything else a scenario name or file.
+    let scenario = match scenario.split_once('#') {
+        Some((family, index)) => {
+            let family = Family::by_name(family).ok_or_else(|| format!("unknown family `{family}`"))?;
+            let index: u64 = index.parse().map_err(|e| format!("layout `{index}`: {e}"))?;
+            family.scenario(Split::Test, index, Spread::Test)?
+        }
+        None => Scenario::load(scenario)?,
+    };
+    let mut env = Env::new(scenario, env_cfg)?;
     env.reset(seed)?;
     policy.reset(seed, env.world());
     let discount = policy.step_discount(env.world());

@@ -46,6 +46,9 @@ pub struct DqnConfig {
     /// validation and checkpoints use; 0 = off (they use θ). Not in the paper: the greedy
     /// lookahead decides on value differences of ~1 % that the last updates' noise can flip.
     pub polyak: f64,
+    /// n of the n-step TD targets: each stored transition sums n rewards and bootstraps from
+    /// the state n steps later (1 = the paper's TD(0)).
+    pub n_step: usize,
 }
 
 impl Default for DqnConfig {
@@ -60,6 +63,7 @@ impl Default for DqnConfig {
             timeout_terminal: true,
             grad_clip: 0.0,
             polyak: 0.0,
+            n_step: 1,
         }
     }
 }
@@ -84,6 +88,9 @@ impl DqnConfig {
         }
         if !(self.grad_clip.is_finite() && self.grad_clip >= 0.0) {
             return Err(format!("`dqn.grad_clip` must be ≥ 0, got {}", self.grad_clip));
+        }
+        if !(1..=32).contains(&self.n_step) {
+            return Err(format!("`dqn.n_step` must be in 1..=32, got {}", self.n_step));
         }
         if !(0.0..=1.0).contains(&self.polyak) {
             return Err(format!("`dqn.polyak` must be in [0, 1], got {}", self.polyak));

@@ -12,10 +12,33 @@ use crate::lookahead::{robot_of, Lookahead};
 use crate::sarl_star;
 use rand::Rng;
 use rand_chacha::ChaCha8Rng;
-use socialstar_sim::env::{stream_rng, Frame, Observation, RewardConfig, Stream, World};
+use serde::{Deserialize, Serialize};
+use socialstar_sim::env::{stream_rng, Frame, Observation, Outcome, RewardConfig, Stream, World};
 use socialstar_sim::policy::Policy;
 use socialstar_sim::robot::Action;
 use socialstar_sim::scenario::Kinematics;
+
+/// The decision-time search of a learned Social A* policy (`[agent.search]`; SARL* keeps its
+/// one-step lookahead, as CrowdNav's).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SearchConfig {
+    /// How many of the best first actions (by Eq. 5's one-step score) are scored again two
+    /// steps deep: R + γ·max over second actions of (R' + γV), the pedestrians carried on at
+    /// constant velocity (0: Eq. 5 alone, as the paper). Training acts with Eq. 5; this is how
+    /// the trained value is used at evaluation and deployment.
+    pub width: usize,
+}
+
+impl SearchConfig {
+    /// Checks the width; the message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.width > 256 {
+            return Err(format!("`search.width` must be at most 256, got {}", self.width));
+        }
+        Ok(())
+    }
+}
 
 /// The value-based policy of Social A* (and of SARL*, by the network's layout). It scores with
 /// [`FastNet`], the allocation-free CPU forward pass (the candle network is the reference it is
@@ -36,6 +59,18 @@ pub struct ValuePolicy {
     blocked: Vec<bool>,
     /// Probability of a random action.
     pub epsilon: f64,
+    /// Random actions avoid those the one-step lookahead sees collide.
+    pub safe_exploration: bool,
+    /// How many of the best first actions a two-step search expands again (0: the one-step
+    /// lookahead of Eq. 5 alone).
+    search_width: usize,
+    /// The second step's actions: the action sets thinned (2 speeds, 5 turns or 8 directions),
+    /// since the search only needs to know how good the best continuation is.
+    second_sets: Vec<ActionSet>,
+    second: Lookahead,
+    second_values: Vec<f32>,
+    predicted: Observation,
+    path_scratch: Vec<socialstar_sim::Vec2>,
     rng: ChaCha8Rng,
 }
 
@@ -57,6 +92,9 @@ impl ValuePolicy {
         let sets =
             vec![ActionSet::new(Kinematics::Unicycle, &actions), ActionSet::new(Kinematics::Holonomic, &actions)];
         let layout = net.layout();
+        let coarse = ActionConfig { speeds: 2, directions: 8, turns: 5, ..actions.clone() };
+        let second_sets =
+            vec![ActionSet::new(Kinematics::Unicycle, &coarse), ActionSet::new(Kinematics::Holonomic, &coarse)];
         Self {
             name: name.to_string(),
             net,
@@ -70,6 +108,25 @@ impl ValuePolicy {
             costmap_horizon: (layout == FeatureLayout::SarlStar).then_some(sarl_star::COSTMAP_HORIZON_S),
             blocked: Vec::new(),
             epsilon: 0.0,
+            safe_exploration: false,
+            search_width: 0,
+            second_sets,
+            second: Lookahead::with_layout(slots, layout),
+            second_values: Vec::new(),
+            predicted: Observation {
+                pos: Default::default(),
+                vel: Default::default(),
+                heading: 0.0,
+                radius: 0.0,
+                v_pref: 0.0,
+                goal: Default::default(),
+                local_goal: Default::default(),
+                d_g: 0.0,
+                theta_gl: 0.0,
+                time: 0.0,
+                humans: Vec::new(),
+            },
+            path_scratch: Vec::new(),
             rng: stream_rng(0, Stream::Exploration),
         }
     }
@@ -78,6 +135,12 @@ impl ValuePolicy {
     /// world's: a model acts on the reward it was trained with, whatever the evaluation pays.
     pub fn set_lookahead_reward(&mut self, reward: RewardConfig, gamma: f64) {
         self.lookahead_reward = Some((reward, gamma));
+    }
+
+    /// Turns the two-step search on (`width` > 0: the best `width` first actions by the one-step
+    /// score are scored again as R + γ·max over second actions of (R' + γV)) or off (0).
+    pub fn set_search_width(&mut self, width: usize) {
+        self.search_width = width;
     }
 
     /// The costmap check's horizon (s), if the policy has one (SARL*).
@@ -155,6 +218,18 @@ impl ValuePolicy {
         let (_, axis) = Frame::toward(obs.pos, obs.local_goal, obs.heading);
         if self.epsilon > 0.0 && self.rng.random_bool(self.epsilon.clamp(0.0, 1.0)) {
             let Some(h) = self.costmap_horizon else {
+                if self.safe_exploration {
+                    // The rewards alone tell which actions collide; no forward pass is needed.
+                    let reward = self.lookahead_reward.as_ref().map_or(world.reward, |(r, _)| *r);
+                    self.lookahead.expand_with(obs, world, set, &reward, None);
+                    let outcomes = self.lookahead.outcomes();
+                    let open = outcomes.iter().filter(|o| **o != Outcome::Collision).count();
+                    if open > 0 {
+                        let k = self.rng.random_range(0..open);
+                        let i = (0..set.len()).filter(|&i| outcomes[i] != Outcome::Collision).nth(k).unwrap_or(0);
+                        return (i, set.action(i, obs.v_pref, axis));
+                    }
+                }
                 let i = self.rng.random_range(0..set.len());
                 return (i, set.action(i, obs.v_pref, axis));
             };
@@ -177,8 +252,74 @@ impl ValuePolicy {
             self.values.clear();
             self.values.resize(set.len(), 0.0);
         }
-        let i = self.lookahead.best(&self.values, self.reward_scale, discount);
+        let mut i = self.lookahead.best(&self.values, self.reward_scale, discount);
+        if self.search_width > 0 && self.lookahead.outcomes()[i] == Outcome::Running {
+            // The action sets are lent out for the search, which needs `self` mutably.
+            let sets = std::mem::take(&mut self.sets);
+            let k = usize::from(world.kinematics == Kinematics::Holonomic);
+            i = self.search_deeper(obs, world, &sets[k], &reward, discount).unwrap_or(i);
+            self.sets = sets;
+            let set = &self.sets[k];
+            return (i, set.action(i, obs.v_pref, axis));
+        }
         (i, set.action(i, obs.v_pref, axis))
+    }
+
+    /// The two-step search: the best `search_width` first actions by the one-step score, each
+    /// rescored as R(J, a) + γ·max_a' [R(J', a') + γ V(J'')], with the pedestrians carried on at
+    /// their observed velocities for the second step as for the first. `None` if no first
+    /// action was worth a second look.
+    fn search_deeper(
+        &mut self,
+        obs: &Observation,
+        world: &World,
+        set: &ActionSet,
+        reward: &RewardConfig,
+        discount: f64,
+    ) -> Option<usize> {
+        let (scale, dt) = (self.reward_scale, world.dt);
+        let n = set.len();
+        let k = usize::from(world.kinematics == Kinematics::Holonomic);
+        let later = std::mem::take(&mut self.second_sets);
+        let mut ranked: Vec<(f64, usize)> = (0..n)
+            .filter(|&i| self.lookahead.outcomes()[i] == Outcome::Running)
+            .map(|i| (self.lookahead.score_of(i, &self.values, scale, discount), i))
+            .collect();
+        ranked.sort_by(|a, b| b.0.total_cmp(&a.0));
+        ranked.truncate(self.search_width);
+        let robot = crate::lookahead::robot_of(obs, world);
+        let (_, axis) = Frame::toward(obs.pos, obs.local_goal, obs.heading);
+        let mut best: Option<(f64, usize)> = None;
+        for &(_, i) in &ranked {
+            let m = robot.propagate(set.action(i, obs.v_pref, axis), dt);
+            let p = &mut self.predicted;
+            p.pos = m.pos;
+            p.vel = m.vel;
+            p.heading = m.heading;
+            p.radius = obs.radius;
+            p.v_pref = obs.v_pref;
+            p.goal = obs.goal;
+            p.local_goal = world.field.local_goal(m.pos, world.lookahead, &mut self.path_scratch);
+            p.d_g = world.field.distance(m.pos);
+            p.theta_gl = socialstar_sim::env::theta_to(m.pos, m.heading, p.local_goal);
+            p.time = obs.time + dt;
+            p.humans.clear();
+            p.humans.extend(obs.humans.iter().map(|h| socialstar_sim::env::HumanObs { pos: h.pos + h.vel * dt, ..*h }));
+            self.second.expand_with(&self.predicted, world, &later[k], reward, None);
+            if self.net.forward(&self.second.batch, &mut self.workspace, &mut self.second_values).is_err() {
+                self.second_sets = later;
+                return None;
+            }
+            let future = (0..later[k].len())
+                .map(|j| self.second.score_of(j, &self.second_values, scale, discount))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let score = self.lookahead.rewards()[i] * scale + discount * future;
+            if best.is_none_or(|(b, _)| score > b) {
+                best = Some((score, i));
+            }
+        }
+        self.second_sets = later;
+        best.map(|(_, i)| i)
     }
 }
 

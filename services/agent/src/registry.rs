@@ -100,9 +100,25 @@ pub fn check_name(name: &str) -> Result<(), PolicyError> {
     }
 }
 
-/// A learned policy from a checkpoint file (weights + its JSON record). `reward_scale` is the
-/// caller's for Social A*; a SARL* model uses its record's reward, γ and scale.
-pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, reward_scale: f64) -> Result<ValuePolicy, PolicyError> {
+/// How a learned policy decides, beyond its weights: the reward scale its lookahead scores with
+/// and the width of Social A*'s decision-time search (see [`crate::policy::SearchConfig`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PolicyOptions {
+    pub reward_scale: f64,
+    pub search_width: usize,
+}
+
+impl PolicyOptions {
+    /// The options a run's agent configuration gives.
+    pub fn of(agent: &crate::train::AgentConfig) -> Self {
+        Self { reward_scale: agent.dqn.reward_scale, search_width: agent.search.width }
+    }
+}
+
+/// A learned policy from a checkpoint file (weights + its JSON record). The reward scale of
+/// `opts` is the caller's for Social A*; a SARL* model uses its record's reward, γ and scale, and
+/// no search.
+pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, opts: PolicyOptions) -> Result<ValuePolicy, PolicyError> {
     let shown = path.display().to_string();
     let (network, record) = checkpoint::load(path, &Device::Cpu)
         .map_err(|source| PolicyError::Checkpoint { path: shown.clone(), source })?;
@@ -121,11 +137,12 @@ pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, reward_scale: f64)
         FeatureLayout::SarlStar => Some(training_reward(&record, &shown)?),
         FeatureLayout::SocialAStar => None,
     };
-    let scale = trained.map_or(reward_scale, |(_, _, s)| s);
+    let scale = trained.map_or(opts.reward_scale, |(_, _, s)| s);
     let mut policy = ValuePolicy::from_network(name, &network, record.actions, env.observed_humans, scale)
         .map_err(|source| PolicyError::Weights { path: shown, source })?;
-    if let Some((reward, gamma, _)) = trained {
-        policy.set_lookahead_reward(reward, gamma);
+    match trained {
+        Some((reward, gamma, _)) => policy.set_lookahead_reward(reward, gamma),
+        None => policy.set_search_width(opts.search_width),
     }
     Ok(policy)
 }
@@ -141,18 +158,21 @@ pub fn load_as_trained(path: &Path) -> Result<(ValuePolicy, EnvConfig), PolicyEr
         .map_err(|e| bad("config.env", e.to_string()))?;
     let scale = record.config.pointer("/agent/dqn/reward_scale").and_then(|s| s.as_f64()).filter(|s| *s > 0.0);
     let scale = scale.ok_or_else(|| bad("config.agent.dqn.reward_scale", "expected a number > 0".into()))?;
-    Ok((load_learned(&record.policy, path, &env, scale)?, env))
+    // Records from before the search existed have none: they were used with Eq. 5 alone.
+    let width = record.config.pointer("/agent/search/width").and_then(|w| w.as_u64()).unwrap_or(0) as usize;
+    let opts = PolicyOptions { reward_scale: scale, search_width: width };
+    Ok((load_learned(&record.policy, path, &env, opts)?, env))
 }
 
 /// A learned policy from weights in memory (safetensors bytes) of the architecture `network`,
-/// trained under `env` and `reward_scale` (a cluster's own configuration).
+/// trained under `env` and deciding by `opts` (a cluster's own configuration).
 pub fn from_bytes(
     name: &str,
     bytes: &[u8],
     network: &crate::model::NetworkConfig,
     actions: &crate::actions::ActionConfig,
     env: &EnvConfig,
-    reward_scale: f64,
+    opts: PolicyOptions,
 ) -> Result<ValuePolicy, PolicyError> {
     if let Some(expected) = layout_of(name).filter(|l| *l != network.layout) {
         return Err(PolicyError::WrongLayout {
@@ -165,10 +185,12 @@ pub fn from_bytes(
     let wrap = |source| PolicyError::Checkpoint { path: "received weights".into(), source };
     let mut net = Network::new(network, &Device::Cpu, 0).map_err(|e| wrap(CheckpointError::Candle(e)))?;
     checkpoint::load_bytes(&mut net, bytes).map_err(wrap)?;
-    let mut policy = ValuePolicy::from_network(name, &net, actions.clone(), env.observed_humans, reward_scale)
+    let mut policy = ValuePolicy::from_network(name, &net, actions.clone(), env.observed_humans, opts.reward_scale)
         .map_err(|source| PolicyError::Weights { path: "received weights".into(), source })?;
     if network.layout == FeatureLayout::SarlStar {
         policy.set_lookahead_reward(env.reward, env.gamma);
+    } else {
+        policy.set_search_width(opts.search_width);
     }
     Ok(policy)
 }
@@ -178,7 +200,7 @@ pub fn by_name(
     name: &str,
     checkpoint: Option<&Path>,
     env: &EnvConfig,
-    reward_scale: f64,
+    opts: PolicyOptions,
 ) -> Result<Box<dyn Policy + Send>, PolicyError> {
     if let Some(p) = baseline(name, env.orca, env.sfm) {
         if let Some(c) = checkpoint {
@@ -191,5 +213,5 @@ pub fn by_name(
         Some(p) => p.to_path_buf(),
         None => shipped_model(name).ok_or_else(|| PolicyError::NoShippedModel(name.to_string()))?,
     };
-    Ok(Box::new(load_learned(name, &path, env, reward_scale)?))
+    Ok(Box::new(load_learned(name, &path, env, opts)?))
 }

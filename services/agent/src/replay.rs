@@ -26,6 +26,77 @@ pub fn transition(
     }
 }
 
+/// Turns an episode's one-step transitions into n-step ones: from J_t, the discounted sum of the
+/// next n rewards Σ_k γ^{τ_k} r_{t+k} (τ_k the time from t to step k) and J_{t+n}, with Δt the n
+/// steps' total so that the TD target bootstraps with γ^{nΔt}. Near the end of an episode the
+/// sums are shorter and carry its end flags. n = 1 passes transitions through unchanged.
+///
+/// Why: TD(0) moves the goal's value back one step per target-network period; with n steps it
+/// moves n, which is what a short training run needs.
+#[derive(Debug, Clone)]
+pub struct NStep {
+    n: usize,
+    gamma: f64,
+    /// (step index in the episode, one-step transition), oldest first.
+    pending: std::collections::VecDeque<(u32, Transition)>,
+}
+
+impl NStep {
+    /// An accumulator of `n` steps (at least 1) with discount γ per second.
+    pub fn new(n: usize, gamma: f64) -> Self {
+        Self { n: n.max(1), gamma, pending: std::collections::VecDeque::with_capacity(n.max(1)) }
+    }
+
+    /// Adds the episode's next one-step transition (made at `step`) and hands every n-step
+    /// transition it completes to `out` with its start step: one per call once n are pending,
+    /// and all that remain when `t` ends the episode.
+    pub fn push(&mut self, step: u32, t: Transition, mut out: impl FnMut(u32, Transition)) {
+        let ends = t.terminated || t.truncated;
+        self.pending.push_back((step, t));
+        if self.pending.len() >= self.n {
+            self.emit_front(&mut out);
+        }
+        if ends {
+            while !self.pending.is_empty() {
+                self.emit_front(&mut out);
+            }
+        }
+    }
+
+    /// Drops what is pending (an episode abandoned before its end).
+    pub fn clear(&mut self) {
+        self.pending.clear();
+    }
+
+    fn emit_front(&mut self, out: &mut impl FnMut(u32, Transition)) {
+        if self.n == 1 {
+            if let Some((step, t)) = self.pending.pop_front() {
+                out(step, t);
+            }
+            return;
+        }
+        let Some((step, first)) = self.pending.front() else { return };
+        let (mut reward, mut elapsed) = (0.0f64, 0.0f64);
+        for (_, t) in &self.pending {
+            reward += self.gamma.powf(elapsed) * t.reward as f64;
+            elapsed += t.dt as f64;
+        }
+        let last = &self.pending[self.pending.len() - 1].1;
+        let combined = Transition {
+            state: first.state.clone(),
+            action: first.action,
+            reward: reward as f32,
+            next_state: last.next_state.clone(),
+            terminated: last.terminated,
+            truncated: last.truncated,
+            dt: elapsed as f32,
+        };
+        let step = *step;
+        self.pending.pop_front();
+        out(step, combined);
+    }
+}
+
 /// A sampled minibatch: J_t, J_{t+1}, rewards and discounts.
 #[derive(Debug, Clone)]
 pub struct TransitionBatch {
@@ -173,6 +244,43 @@ impl ReplayMemory {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn one_step(reward: f32, next: f32, end: bool) -> Transition {
+        let js = |x: f32| JointState { robot: [x; 6], humans: Vec::new() };
+        Transition {
+            state: js(next - 1.0),
+            action: next as u16,
+            reward,
+            next_state: js(next),
+            terminated: end,
+            truncated: false,
+            dt: 0.5,
+        }
+    }
+
+    #[test]
+    fn n_step_sums_discounted_rewards_and_flushes_at_the_end() {
+        let mut acc = NStep::new(3, 0.81);
+        let mut got = Vec::new();
+        for k in 1..=5 {
+            acc.push(k - 1, one_step(k as f32, k as f32, k == 5), |s, t| got.push((s, t)));
+        }
+        // Starts 0, 1, 2 are full windows; 3 and 4 are cut by the end. γ^0.5 = 0.9.
+        assert_eq!(got.iter().map(|(s, _)| *s).collect::<Vec<_>>(), vec![0, 1, 2, 3, 4]);
+        let (_, t0) = &got[0];
+        assert!((t0.reward - (1.0 + 0.9 * 2.0 + 0.81 * 3.0)).abs() < 1e-5);
+        assert_eq!((t0.state.robot[0], t0.next_state.robot[0], t0.dt, t0.terminated), (0.0, 3.0, 1.5, false));
+        let (_, t3) = &got[3];
+        assert!((t3.reward - (4.0 + 0.9 * 5.0)).abs() < 1e-5);
+        assert_eq!((t3.next_state.robot[0], t3.dt, t3.terminated), (5.0, 1.0, true));
+        let mut one = NStep::new(1, 0.9);
+        let mut n = 0;
+        one.push(7, one_step(2.0, 1.0, false), |s, t| {
+            assert_eq!((s, t), (7, one_step(2.0, 1.0, false)));
+            n += 1;
+        });
+        assert_eq!(n, 1);
+    }
     use rand::SeedableRng;
 
     fn transition(tag: f32, humans: usize) -> Transition {

@@ -8,9 +8,9 @@ use crate::dqn::{DqnConfig, Network};
 use crate::fastnet::{FastNet, FastTrainer, TrainerConfig};
 use crate::features::FeatureLayout;
 use crate::model::NetworkConfig;
-use crate::policy::ValuePolicy;
+use crate::policy::{SearchConfig, ValuePolicy};
 use crate::procedural::{self, ProceduralConfig};
-use crate::replay::{transition, ReplayMemory, TransitionBatch};
+use crate::replay::{transition, NStep, ReplayMemory, TransitionBatch};
 use candle_core::Device;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -31,11 +31,16 @@ pub struct EpsilonSchedule {
     pub min: f64,
     /// Per environment step (Table 1: 1.5e-5).
     pub decay: f64,
+    /// Draw a random action only among those the one-step lookahead does not see collide (not in
+    /// the paper). The value learned is the ε-greedy policy's; with uniform random actions near
+    /// people a tenth of the steps risk a collision the greedy robot would never take, and V
+    /// learns that fear: the robot then waits and backs away where it could pass.
+    pub safe: bool,
 }
 
 impl Default for EpsilonSchedule {
     fn default() -> Self {
-        Self { start: 1.0, min: 0.1, decay: 1.5e-5 }
+        Self { start: 1.0, min: 0.1, decay: 1.5e-5, safe: false }
     }
 }
 
@@ -121,6 +126,7 @@ pub struct AgentConfig {
     pub actions: ActionConfig,
     pub dqn: DqnConfig,
     pub train: TrainConfig,
+    pub search: SearchConfig,
 }
 
 impl AgentConfig {
@@ -129,6 +135,7 @@ impl AgentConfig {
         self.network.validate()?;
         self.actions.validate()?;
         self.dqn.validate()?;
+        self.search.validate()?;
         self.train.procedural.validate()?;
         let t = &self.train;
         if !(t.updates_per_step.is_finite() && t.updates_per_step >= 0.0 && t.updates_per_step <= 64.0) {
@@ -355,6 +362,7 @@ pub fn train(
         ValuePolicy::new(policy_name, learner.online().clone(), cfg.actions.clone(), n, cfg.dqn.reward_scale);
     let layout = cfg.network.layout;
     let mut replay = ReplayMemory::with_layout(cfg.dqn.replay_capacity, n, layout);
+    let mut n_step = NStep::new(cfg.dqn.n_step, env_cfg.gamma);
     let mut batch = TransitionBatch::with_layout(n, layout);
     let mut sample_rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x5a3b_1e00);
     let mut scenario_rng = ChaCha8Rng::seed_from_u64(t.seed ^ 0x0c3a_7105);
@@ -402,6 +410,7 @@ pub fn train(
         let (mut ret, mut weight) = (0.0, 1.0);
         loop {
             policy.epsilon = t.epsilon.at(env_steps);
+            policy.safe_exploration = t.epsilon.safe;
             observe(env, layout, n, &mut js);
             let (index, action) = policy.select(env.observation(), env.world());
             let step = env.step(action);
@@ -409,7 +418,7 @@ pub fn train(
             ret += weight * step.reward;
             weight *= discount;
             let stored = transition(&js, index, &step, &js_next, env.world().dt);
-            replay.push(&stored, env_cfg.gamma, cfg.dqn.timeout_terminal);
+            n_step.push(0, stored, |_, t| replay.push(&t, env_cfg.gamma, cfg.dqn.timeout_terminal));
             env_steps += 1;
             if replay.len() >= t.warmup.max(1) {
                 update_credit += t.updates_per_step;

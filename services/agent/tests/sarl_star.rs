@@ -192,7 +192,7 @@ fn record(config: serde_json::Value) -> CheckpointRecord {
 }
 
 fn load_err(name: &str, path: &std::path::Path, env: &EnvConfig) -> PolicyError {
-    match registry::load_learned(name, path, env, 1.0) {
+    match registry::load_learned(name, path, env, registry::PolicyOptions { reward_scale: 1.0, search_width: 0 }) {
         Ok(_) => panic!("{name} from {} loaded", path.display()),
         Err(e) => e,
     }
@@ -234,7 +234,13 @@ fn sarl_star_checkpoint_round_trip() {
     assert!(loaded.net.values(&social, &Device::Cpu).is_err());
     // The registry loads it as sarl-star with its training reward and the costmap check.
     let env = EnvConfig::default();
-    let policy = registry::load_learned("sarl-star", &path, &env, 0.001).unwrap();
+    let policy = registry::load_learned(
+        "sarl-star",
+        &path,
+        &env,
+        registry::PolicyOptions { reward_scale: 0.001, search_width: 0 },
+    )
+    .unwrap();
     assert_eq!(policy.layout(), FeatureLayout::SarlStar);
     assert_eq!(policy.costmap_horizon(), Some(COSTMAP_HORIZON_S));
     // … but not as social-astar, and SARL* weights do not fit a Social A* network.

@@ -171,7 +171,7 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
         (None, Some(text)) => Scenario::from_toml(text, "scenario_toml", scenario_limits).map_err(|e| e.to_string())?,
         _ => return Err("give exactly one of `scenario` and `scenario_toml`".into()),
     };
-    let scale = cfg.agent.dqn.reward_scale;
+    let opts = registry::PolicyOptions::of(&cfg.agent);
     let trained = cfg.trained_policy();
     let mut policy: Box<dyn Policy + Send> = match (request.weights_version, &request.checkpoint) {
         (Some(v), _) => {
@@ -191,12 +191,12 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
                 format!("weights version {v} is not held (the evaluator keeps the last {})", cfg.settings.keep_versions)
             })?;
             Box::new(
-                registry::from_bytes(&request.policy, &bytes, &cfg.agent.network, &cfg.agent.actions, &cfg.env, scale)
+                registry::from_bytes(&request.policy, &bytes, &cfg.agent.network, &cfg.agent.actions, &cfg.env, opts)
                     .map_err(|e| e.to_string())?,
             )
         }
         (None, Some(path)) => {
-            registry::by_name(&request.policy, Some(Path::new(path)), &cfg.env, scale).map_err(|e| e.to_string())?
+            registry::by_name(&request.policy, Some(Path::new(path)), &cfg.env, opts).map_err(|e| e.to_string())?
         }
         (None, None) => {
             let newest = versions.lock().ok().and_then(|v| v.newest());
@@ -208,11 +208,11 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
                         &cfg.agent.network,
                         &cfg.agent.actions,
                         &cfg.env,
-                        scale,
+                        opts,
                     )
                     .map_err(|e| e.to_string())?,
                 ),
-                _ => registry::by_name(&request.policy, None, &cfg.env, scale).map_err(|e| e.to_string())?,
+                _ => registry::by_name(&request.policy, None, &cfg.env, opts).map_err(|e| e.to_string())?,
             }
         }
     };

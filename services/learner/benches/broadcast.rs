@@ -10,7 +10,7 @@
 //!
 //! `cargo bench -p socialstar-learner --bench broadcast [-- SECONDS [WORKERS [query|stream [STEPS_PER_UPDATE]]]]`
 //!
-//! STEPS_PER_UPDATE is `cluster.worker.steps_per_update` (default: its default, 1, one
+//! STEPS_PER_UPDATE is `cluster.worker.steps_per_update` (default here: 1, one
 //! environment step per learner update as `socialstar train` runs); 0 leaves the workers
 //! unthrottled, the worst case: every simulation thread always runnable.
 
@@ -82,12 +82,7 @@ async fn main() -> Result<()> {
         Some("stream") => Sampling::Stream,
         Some(other) => anyhow::bail!("SAMPLING must be query or stream, not {other:?}"),
     };
-    let steps_per_update: f64 = args
-        .next()
-        .map(|s| s.parse())
-        .transpose()
-        .context("STEPS_PER_UPDATE")?
-        .unwrap_or(WorkerSettings::default().steps_per_update);
+    let steps_per_update: f64 = args.next().map(|s| s.parse()).transpose().context("STEPS_PER_UPDATE")?.unwrap_or(1.0);
     let router = socialstar_runtime::open_session(&ZenohArgs {
         mode: Some(Mode::Router),
         listen: vec!["tcp/127.0.0.1:0".into()],
@@ -133,7 +128,7 @@ async fn main() -> Result<()> {
             seed: 0,
             env,
             agent: agent.clone(),
-            settings: WorkerSettings { steps_per_update, ..WorkerSettings::default() },
+            settings: WorkerSettings { steps_per_update: Some(steps_per_update), ..WorkerSettings::default() },
         };
         tasks.spawn(socialstar_worker::run(wc, socialstar_runtime::open_session(&peer).await?, m, shutdown.clone()));
     }

@@ -45,6 +45,10 @@ pub const CIRCLE: &str = "circle_crossing";
 pub const DEFAULT_CIRCLE_EPISODES: usize = 500;
 /// The most circle_crossing episodes a report runs.
 pub const MAX_CIRCLE_EPISODES: usize = 100_000;
+/// The bar on circle_crossing: success at least this…
+pub const CIRCLE_MIN_SUCCESS: f64 = 0.95;
+/// …and collisions at most this.
+pub const CIRCLE_MAX_COLLISION: f64 = 0.03;
 
 /// Builds a fresh instance of a policy (one per thread).
 pub type PolicyFactory = Box<dyn Fn() -> Result<Box<dyn Policy + Send>, String> + Send + Sync>;
@@ -90,6 +94,10 @@ pub struct ReportSpec {
     pub env: EnvConfig,
     /// Every policy, in the order of the table columns.
     pub policies: Vec<PolicyEntry>,
+    /// Test layouts per scenario family for the report's run of the suite (0: no suite).
+    pub suite_seeds: usize,
+    /// Episodes per start position of the paper_s1 start sweep (0: no sweep).
+    pub sweep_layouts: usize,
     /// The command that reproduces the report, for index.md (no output folder, no thread
     /// count: two runs that differ only in those write the same bytes).
     pub command: String,
@@ -615,6 +623,9 @@ fn social_astar(spec: &ReportSpec) -> Option<usize> {
     spec.policies.iter().position(|e| e.name == "social-astar" && matches!(e.status, PolicyStatus::Available { .. }))
 }
 
+/// Issue 7's bars on the shipped scenarios: circle_crossing's success and collisions, every
+/// paper trial a success, paper_s3 fast. The paper's own per-scenario figures follow as
+/// reference rows: our scenarios are reconstructions, so they anchor but do not judge.
 fn quality_bar(spec: &ReportSpec, runs: &Runs) -> Vec<QualityCheck> {
     let mut out = Vec::new();
     let Some(p) = social_astar(spec) else {
@@ -630,76 +641,95 @@ fn quality_bar(spec: &ReportSpec, runs: &Runs) -> Vec<QualityCheck> {
     let check = |scenario: &str, criterion: &str, threshold: String, measured: String, met: Option<bool>| {
         QualityCheck { scenario: scenario.into(), criterion: criterion.into(), threshold, measured, met }
     };
+    let circle = runs.get(p, PAPER_SCENARIOS.len()).unwrap_or(&[]);
+    let m = Metrics::summarize(CIRCLE, "social-astar", spec.seed, circle);
+    out.push(check(
+        CIRCLE,
+        &format!("success over {} episodes", circle.len()),
+        format!("≥ {CIRCLE_MIN_SUCCESS:.2}"),
+        rate(m.success_rate),
+        Some(m.success_rate >= CIRCLE_MIN_SUCCESS),
+    ));
+    out.push(check(
+        CIRCLE,
+        "collision rate",
+        format!("≤ {CIRCLE_MAX_COLLISION:.2}"),
+        rate(m.collision_rate),
+        Some(m.collision_rate <= CIRCLE_MAX_COLLISION),
+    ));
+    for (s, name) in PAPER_SCENARIOS.iter().enumerate() {
+        let recs = runs.get(p, s).unwrap_or(&[]);
+        let k = successes(recs);
+        out.push(check(
+            name,
+            "every trial succeeds",
+            format!("{TRIALS} of {TRIALS}"),
+            format!("{k} of {}", recs.len()),
+            Some(k == TRIALS && recs.len() == TRIALS),
+        ));
+    }
+    let s3 = runs.get(p, 2).unwrap_or(&[]);
+    let t = mean_time(s3);
+    out.push(check(
+        "paper_s3",
+        "mean time",
+        format!("≤ {} s", crate::suite::S3_MEAN_TIME),
+        t.map_or_else(|| "no success".into(), |t| format!("{t:.2} s")),
+        Some(successes(s3) == s3.len() && t.is_some_and(|t| t <= crate::suite::S3_MEAN_TIME)),
+    ));
+    let longest = s3.iter().try_fold(0.0f64, |m, r| r.nav_time_s.map(|t| m.max(t)));
+    out.push(check(
+        "paper_s3",
+        "longest trial",
+        format!("≤ {} s", crate::suite::S3_MAX_TIME),
+        longest.map_or_else(|| "a trial failed".into(), |t| format!("{t:.2} s")),
+        Some(longest.is_some_and(|t| t <= crate::suite::S3_MAX_TIME)),
+    ));
+    // The paper's figures, for reference.
     for (s, table) in [(0, paper::TABLE_2), (1, paper::TABLE_3)] {
         let recs = runs.get(p, s).unwrap_or(&[]);
         let m = Metrics::summarize(table.scenario_name, "social-astar", spec.seed, recs);
         let name = table.scenario_name;
-        let ok = format!("{}/{} succeeded", successes(recs), recs.len());
         let d = m.min_distance_m.map(|d| d.mean);
-        out.push(check(
-            name,
-            "minimum distance, edge to edge (mean of the trials)",
-            format!("≥ {} m", pf(table.social_astar.min_distance_m)),
-            d.map_or_else(|| "n/a".into(), |d| format!("{d:.2} m")),
-            Some(d.is_some_and(|d| d >= table.social_astar.min_distance_m)),
-        ));
         let c = m.min_center_distance_m.map(|d| d.mean);
         out.push(check(
             name,
-            "minimum distance, centre to centre (for reference)",
-            format!("{} m in the paper", pf(table.social_astar.min_distance_m)),
-            c.map_or_else(|| "n/a".into(), |d| format!("{d:.2} m")),
+            "minimum distance, edge to edge / centre to centre (paper)",
+            format!("{} m", pf(table.social_astar.min_distance_m)),
+            format!(
+                "{} / {}",
+                d.map_or_else(|| "n/a".into(), |d| format!("{d:.2} m")),
+                c.map_or_else(|| "n/a".into(), |d| format!("{d:.2} m"))
+            ),
             None,
         ));
-        if s == 0 {
-            let l = m.path_length_m.map(|d| d.mean);
-            out.push(check(
-                name,
-                "path length (mean)",
-                format!("≤ {} m", pf(table.social_astar.path_length_m)),
-                l.map_or_else(|| "n/a".into(), |l| format!("{l:.2} m")),
-                Some(l.is_some_and(|l| l <= table.social_astar.path_length_m)),
-            ));
-        }
+        let l = m.path_length_m.map(|d| d.mean);
+        out.push(check(
+            name,
+            "path length (paper)",
+            format!("{} m", pf(table.social_astar.path_length_m)),
+            l.map_or_else(|| "n/a".into(), |l| format!("{l:.2} m")),
+            None,
+        ));
         let t = m.nav_time_s.map(|d| d.mean);
         out.push(check(
             name,
-            "navigation time (mean of the successful trials)",
-            format!("≤ {} s", pf(table.social_astar.nav_time_s)),
-            t.map_or_else(|| format!("no success ({ok})"), |t| format!("{t:.2} s ({ok})")),
-            Some(t.is_some_and(|t| t <= table.social_astar.nav_time_s)),
+            "navigation time (paper)",
+            format!("{} s", pf(table.social_astar.nav_time_s)),
+            t.map_or_else(|| "no success".into(), |t| format!("{t:.2} s")),
+            None,
         ));
     }
     for (s, table) in [(2, paper::TABLE_4), (3, paper::TABLE_5)] {
         let recs = runs.get(p, s).unwrap_or(&[]);
-        let name = table.scenario_name;
-        let paper_times = &table.time_s[SOCIAL_ASTAR];
-        let k = successes(recs);
-        out.push(check(
-            name,
-            "success",
-            format!("{TRIALS} of {TRIALS} trials"),
-            format!("{k} of {}", recs.len()),
-            Some(k == TRIALS && recs.len() == TRIALS),
-        ));
-        let at_or_below =
-            recs.iter().zip(paper_times).filter(|(r, &limit)| r.nav_time_s.is_some_and(|t| t <= limit)).count();
-        let times: Vec<String> = recs.iter().map(|r| r.nav_time_s.map_or_else(|| "—".into(), f2)).collect();
-        out.push(check(
-            name,
-            &format!("time of trial i ≤ Table {}'s Social A* trial i", table.table),
-            paper_times.iter().map(|t| f2(*t)).collect::<Vec<_>>().join(" / ") + " s",
-            format!("{} s: {at_or_below} of {TRIALS} at or below", times.join(" / ")),
-            Some(at_or_below == TRIALS),
-        ));
-        let paper_mean = paper::mean(paper_times);
+        let paper_mean = paper::mean(&table.time_s[SOCIAL_ASTAR]);
         let t = mean_time(recs);
         out.push(check(
-            name,
-            &format!("mean time ≤ Table {}'s Social A* mean (the lenient reading)", table.table),
-            format!("≤ {paper_mean:.2} s"),
+            table.scenario_name,
+            &format!("mean time (Table {}'s Social A*)", table.table),
+            format!("{paper_mean:.2} s"),
             t.map_or_else(|| "no success".into(), |t| format!("{t:.2} s")),
-            Some(k == TRIALS && t.is_some_and(|t| t <= paper_mean)),
+            None,
         ));
     }
     out
@@ -707,7 +737,7 @@ fn quality_bar(spec: &ReportSpec, runs: &Runs) -> Vec<QualityCheck> {
 
 fn quality_table(checks: &[QualityCheck]) -> Table {
     let mut t = Table::new(
-        "Quality bar (issue 5): Social A* on the shipped scenarios",
+        "Quality bar (issue 7): Social A* on the shipped scenarios, the paper's figures for reference",
         ["Scenario", "Criterion", "Threshold", "Social A* (ours)", "Result"],
     );
     t.left = t.header.len();
@@ -816,6 +846,26 @@ struct Fig {
 }
 
 impl Writer<'_> {
+    /// The report's run of the scenario-family suite, under `suite/`.
+    fn run_suite(&mut self) -> Result<Option<crate::suite::SuiteOutcome>, ReportError> {
+        let spec = self.spec;
+        if spec.suite_seeds == 0 {
+            return Ok(None);
+        }
+        let suite = crate::suite::SuiteSpec {
+            out: spec.out.join("suite"),
+            seeds: spec.suite_seeds,
+            families: socialstar_sim::families::ALL.to_vec(),
+            threads: spec.threads,
+            env: spec.env,
+            policies: &spec.policies,
+            command: format!("socialstar suite --seeds {} (run by `{}`)", spec.suite_seeds, spec.command),
+        };
+        let outcome = crate::suite::run_suite(&suite)?;
+        self.files.extend(outcome.files.iter().map(|f| PathBuf::from("suite").join(f)));
+        Ok(Some(outcome))
+    }
+
     fn write(&mut self, rel: &str, text: &str) -> Result<(), ReportError> {
         let path = self.spec.out.join(rel);
         if let Some(dir) = path.parent() {
@@ -918,6 +968,69 @@ impl Writer<'_> {
         Ok(figs)
     }
 
+    /// The start-position sweep on paper_s1: per policy a heat map, and one table of the range
+    /// of success over the grid (with every cell in the CSV).
+    fn start_sweep(&mut self) -> Result<Option<(Table, Vec<Fig>)>, ReportError> {
+        let spec = self.spec;
+        if spec.sweep_layouts == 0 {
+            return Ok(None);
+        }
+        let (xs, ys) = crate::sweep::default_grid();
+        let sweep = crate::sweep::SweepSpec {
+            policies: &spec.policies,
+            env: spec.env,
+            threads: spec.threads,
+            layouts: spec.sweep_layouts,
+            xs,
+            ys,
+        };
+        let results = crate::sweep::run_sweep(&sweep)?;
+        let mut summary = Table::new(
+            "Success over the start grid of paper_s1",
+            ["Policy", "Lowest cell", "Highest cell", "Mean over cells", "Mean time (s)", "Paper (Social A*)"],
+        );
+        let mut cells_csv = Table::new(
+            "start sweep cells",
+            ["policy", "x", "y", "episodes", "successes", "collisions", "mean time (s)"],
+        );
+        let mut figs = Vec::new();
+        let scenario = &self.runs.scenarios[0];
+        for (p, cells) in &results {
+            let e = &spec.policies[*p];
+            let rates: Vec<f64> = cells.iter().filter_map(|c| c.success_rate()).collect();
+            let (lo, hi) = rates.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), r| (l.min(*r), h.max(*r)));
+            let mean = paper::mean(&rates);
+            let times: Vec<f64> = cells.iter().filter_map(|c| c.mean_time_s).collect();
+            let time = if times.is_empty() {
+                "n/a".into()
+            } else {
+                let (a, b) = times.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), t| (l.min(*t), h.max(*t)));
+                format!("{a:.1}–{b:.1}")
+            };
+            let pct = |x: f64| if x.is_finite() { format!("{:.0}%", 100.0 * x) } else { "n/a".into() };
+            let paper = if e.name == "social-astar" { "71%–96%, 18–28 s" } else { "" };
+            summary.push([e.label.clone(), pct(lo), pct(hi), pct(mean), time, paper.into()]);
+            for c in cells {
+                cells_csv.push([
+                    e.name.clone(),
+                    format!("{:.2}", c.x),
+                    format!("{:.2}", c.y),
+                    c.episodes.to_string(),
+                    c.successes.to_string(),
+                    c.collisions.to_string(),
+                    c.mean_time_s.map_or("".into(), |t| format!("{t:.2}")),
+                ]);
+            }
+            let file = format!("figures/paper_s1-start-sweep-{}.svg", slug(&e.name));
+            let caption = format!("paper_s1: {}'s success from each start position", e.label);
+            crate::start_sweep_svg(&self.figure_path(&file), &caption, scenario, cells, crate::sweep::GRID_STEP)?;
+            figs.push(Fig { file, caption, embed: e.name == "social-astar" || e.name == "sfm" });
+        }
+        self.write("start_sweep.md", &escape_stars(&format!("# {}\n\n{}", summary.title, summary.markdown())))?;
+        self.write("start_sweep.csv", &cells_csv.csv()?)?;
+        Ok(Some((summary, figs)))
+    }
+
     fn circle_figure(&mut self) -> Result<Fig, ReportError> {
         let runs = self.runs;
         let s = PAPER_SCENARIOS.len();
@@ -1000,7 +1113,21 @@ impl Writer<'_> {
         let t4 = trial_table(&paper::TABLE_4, 2, spec, runs);
         let t5 = trial_table(&paper::TABLE_5, 3, spec, runs);
         let tc = circle_table(spec, runs);
-        let quality = quality_bar(spec, runs);
+        let mut quality = quality_bar(spec, runs);
+        let suite = self.run_suite()?;
+        if let Some(s) = suite.as_ref().filter(|s| !s.bars.is_empty()) {
+            let met = s.bars.iter().filter(|b| b.met).count();
+            quality.insert(
+                0,
+                QualityCheck {
+                    scenario: "scenario families".into(),
+                    criterion: "every bar of the suite (suite/suite.md)".into(),
+                    threshold: format!("{} of {}", s.bars.len(), s.bars.len()),
+                    measured: format!("{met} of {}", s.bars.len()),
+                    met: Some(met == s.bars.len()),
+                },
+            );
+        }
         let tq = quality_table(&quality);
         let verdict = verdict(spec, runs);
 
@@ -1018,6 +1145,7 @@ impl Writer<'_> {
             scenario_figs.push(self.scenario_figures(s)?);
         }
         let circle_fig = self.circle_figure()?;
+        let sweep = self.start_sweep()?;
         let (curves, curve_notes) = self.reward_curves()?;
 
         let mut md = String::new();
@@ -1067,9 +1195,18 @@ impl Writer<'_> {
         let _ = writeln!(md, "## {}\n\n{mdq}", tq.title);
         let _ = writeln!(
             md,
-            "Thresholds from issue 5: the paper's Social A* figures, with the minimum distance edge to edge (the \
-             stricter reading).\n"
+            "Bars from issue 7. The paper's per-scenario figures are shown for reference: our scenarios are \
+             reconstructions from its text, so they anchor the comparison but are not each a bar.\n"
         );
+        if let Some(s) = &suite {
+            let _ = writeln!(
+                md,
+                "## Scenario families (`socialstar suite`)\n\n{} test layouts per family, every policy on the same \
+                 layouts; the full tables, every metric and a trajectory figure per family are in \
+                 [suite/suite.md](suite/suite.md).\n\n{}\n{}",
+                spec.suite_seeds, s.summary_markdown, s.bars_markdown
+            );
+        }
         let _ = writeln!(md, "## How to read the figures\n");
         let _ = writeln!(
             md,
@@ -1099,6 +1236,25 @@ impl Writer<'_> {
             tc.title
         );
         let _ = writeln!(md, "![{}]({})\n\n{}\n", circle_fig.caption, circle_fig.file, circle_fig.caption);
+        if let Some((table, figs)) = &sweep {
+            let _ = writeln!(
+                md,
+                "## Start-position sweep (paper_s1)\n\nThe paper reports that Social A*'s success \"varied between 71% \
+                 and 96%\" with the robot's starting position. Here every policy starts from each point of a grid \
+                 around paper_s1's start (facing its goal at (0, −8)), {} episodes per point on the jittered paper_s1 \
+                 layouts of the suite.\n\n{}\n([start_sweep.md](start_sweep.md), [start_sweep.csv](start_sweep.csv))\n",
+                spec.sweep_layouts,
+                table.markdown()
+            );
+            for f in figs.iter().filter(|f| f.embed) {
+                let _ = writeln!(md, "![{}]({})\n\n{}\n", f.caption, f.file, f.caption);
+            }
+            let links: Vec<String> =
+                figs.iter().filter(|f| !f.embed).map(|f| format!("[{}]({})", f.caption, f.file)).collect();
+            if !links.is_empty() {
+                let _ = writeln!(md, "More figures: {}.\n", links.join("; "));
+            }
+        }
         let _ = writeln!(md, "## Training reward curves (Fig. 4)\n");
         if curves.is_empty() && curve_notes.is_empty() {
             let _ = writeln!(md, "No learned policy ran, so there is no training log to draw.\n");
@@ -1170,6 +1326,8 @@ mod tests {
             threads,
             env,
             policies,
+            suite_seeds: 2,
+            sweep_layouts: 0,
             command: "socialstar report --circle-episodes 3".into(),
         }
     }
@@ -1287,27 +1445,32 @@ mod tests {
         let mut runs = Runs { scenarios: Vec::new(), records: BTreeMap::new() };
         for s in 0..4 {
             let mut recs: Vec<EpisodeRecord> = (0..5).map(|i| record(i, Some(17.0))).collect();
-            if s == 3 {
-                recs[1].nav_time_s = Some(18.5); // above Table 5's 18.00 s for trial 2
+            if s == 2 {
+                recs[1].nav_time_s = Some(26.0); // one paper_s3 trial over 25 s
             }
-            if s == 0 {
-                recs.iter_mut().for_each(|r| r.min_distance_m = Some(1.2));
+            if s == 3 {
+                recs[4] = record(4, None); // one paper_s4 trial fails
             }
             runs.records.insert((0, s), recs);
         }
+        // circle_crossing: 96 of 100 succeed, 3 collide.
+        let circle: Vec<EpisodeRecord> = (0..100).map(|i| record(i, (i >= 4).then_some(12.0))).collect();
+        let mut circle = circle;
+        circle[3].outcome = Outcome::Timeout;
+        runs.records.insert((0, 4), circle);
         let q = quality_bar(&spec, &runs);
         let met = |scenario: &str, criterion: &str| {
             q.iter().find(|c| c.scenario == scenario && c.criterion.starts_with(criterion)).and_then(|c| c.met)
         };
-        assert_eq!(met("paper_s1", "minimum distance, edge"), Some(true));
-        assert_eq!(met("paper_s1", "minimum distance, centre"), None);
-        assert_eq!(met("paper_s1", "path length"), Some(true));
-        assert_eq!(met("paper_s1", "navigation time"), Some(true));
-        assert_eq!(met("paper_s2", "minimum distance, edge"), Some(false), "0.5 m < 0.89 m");
-        assert_eq!(met("paper_s3", "success"), Some(true));
-        assert_eq!(met("paper_s3", "time of trial i"), Some(true));
-        assert_eq!(met("paper_s4", "time of trial i"), Some(false));
-        assert_eq!(met("paper_s4", "mean time"), Some(true));
+        assert_eq!(met("circle_crossing", "success"), Some(true), "0.96 ≥ 0.95");
+        assert_eq!(met("circle_crossing", "collision"), Some(true), "0.03 ≤ 0.03");
+        assert_eq!(met("paper_s1", "every trial"), Some(true));
+        assert_eq!(met("paper_s4", "every trial"), Some(false));
+        assert_eq!(met("paper_s3", "mean time"), Some(true), "18.8 s ≤ 22 s");
+        assert_eq!(met("paper_s3", "longest trial"), Some(false), "26 s > 25 s");
+        // The paper's figures are references, never bars.
+        assert_eq!(met("paper_s1", "minimum distance"), None);
+        assert_eq!(met("paper_s1", "path length (paper)"), None);
         let table = quality_table(&q).markdown();
         assert!(table.contains("| NOT met |") && table.contains("| met |"), "{table}");
     }

@@ -1,4 +1,5 @@
-//! The SVG figures: trajectories, distances to pedestrians over time, and generic curves.
+//! The SVG figures: trajectories, distances to pedestrians over time, generic curves, and the
+//! start-position sweep's heat map.
 //!
 //! Every figure is a chart on the left and a legend panel on the right, so the legend never
 //! covers the data. Trajectory plots keep one metre the same length on both axes.
@@ -18,6 +19,7 @@ use crate::geom::{
     clip_polygon, clip_polyline, clip_segment, moving_average, nice_step, padded_range, tick_count, Rect, P,
 };
 use crate::style::*;
+use crate::sweep::SweepCell;
 
 /// The discomfort distance d_c of the paper (m), drawn in [`distances_svg`].
 pub const DISCOMFORT_DISTANCE: f64 = 0.5;
@@ -135,6 +137,60 @@ fn draw_mesh(chart: &mut Chart<'_, '_>, x_desc: &str, y_desc: &str, ticks: ((usi
     mesh.x_labels(nx).y_labels(ny).x_label_formatter(&fx).y_label_formatter(&fy);
     mesh.draw()?;
     Ok(())
+}
+
+/// The map in metres: grey outside its bounds, the mesh every `tick` m, its border.
+fn draw_map(chart: &mut Chart<'_, '_>, map: Option<Rect>, v: &Rect, tick: f64) -> Drawn {
+    // Outside the map: light grey.
+    if let Some(m) = map {
+        chart.draw_series(std::iter::once(Rectangle::new([(v.x0, v.y0), (v.x1, v.y1)], OUTSIDE_MAP.filled())))?;
+        if let Some(inside) = m.intersect(v) {
+            chart.draw_series(std::iter::once(Rectangle::new(
+                [(inside.x0, inside.y0), (inside.x1, inside.y1)],
+                WHITE.filled(),
+            )))?;
+        }
+    }
+    let ticks = ((tick_count(v.x0, v.x1, tick), tick), (tick_count(v.y0, v.y1, tick), tick));
+    draw_mesh(chart, "x (m)", "y (m)", ticks)?;
+    if let Some(m) = map {
+        let border = [(m.x0, m.y0), (m.x1, m.y0), (m.x1, m.y1), (m.x0, m.y1), (m.x0, m.y0)];
+        for part in clip_polyline(&border, v) {
+            chart.draw_series(std::iter::once(PathElement::new(part, MUTED.stroke_width(1))))?;
+        }
+    }
+    Ok(())
+}
+
+/// The scenario's obstacles, clipped to the view.
+fn draw_obstacles(chart: &mut Chart<'_, '_>, scenario: &Scenario, view: &Rect) -> Drawn {
+    for poly in scenario.obstacles.polygons() {
+        let pts: Vec<P> = poly.points().iter().copied().map(pt).collect();
+        let clipped = clip_polygon(&pts, view);
+        if clipped.len() < 3 {
+            continue;
+        }
+        let mut closed = clipped.clone();
+        closed.push(clipped[0]);
+        chart.draw_series(std::iter::once(Polygon::new(clipped, OBSTACLE_FILL.filled())))?;
+        chart.draw_series(std::iter::once(PathElement::new(closed, OBSTACLE_EDGE.stroke_width(1))))?;
+    }
+    Ok(())
+}
+
+/// The view of a map figure around `content`: a margin, cut to the map (plus ¼ m), no side
+/// shorter than 3 m nor thinner than 1 : 2.2.
+fn map_view(content: &[P], map: Option<Rect>, extra_margin: f64) -> Rect {
+    let raw = Rect::around(content.iter().copied()).unwrap_or(Rect { x0: -5.0, x1: 5.0, y0: -5.0, y1: 5.0 });
+    let margin = (0.06 * raw.width().max(raw.height())).max(0.5) + extra_margin;
+    let grown = raw.grow(margin);
+    map.and_then(|m| grown.intersect(&m.grow(0.25))).unwrap_or(grown).reshaped(3.0, 2.2)
+}
+
+/// The plot size (px) of `view` at one scale on both axes, the longer side [`TRAJ_PLOT_LONG`].
+fn equal_aspect_plot(view: &Rect) -> (u32, u32) {
+    let scale = TRAJ_PLOT_LONG / view.width().max(view.height());
+    ((view.width() * scale).round() as u32, (view.height() * scale).round() as u32)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -291,13 +347,8 @@ impl<'s> TrajFigure<'s> {
             content.extend(poly.points().iter().copied().map(pt));
         }
         let map = Rect::from_bounds(scenario.spec.map.bounds);
-        let raw = Rect::around(content.iter().copied()).unwrap_or(Rect { x0: -5.0, x1: 5.0, y0: -5.0, y1: 5.0 });
-        let margin = (0.06 * raw.width().max(raw.height())).max(0.5) + max_r.clamp(0.0, 2.0);
-        let grown = raw.grow(margin);
-        let view = map.and_then(|m| grown.intersect(&m.grow(0.25))).unwrap_or(grown).reshaped(3.0, 2.2);
-
-        let scale = TRAJ_PLOT_LONG / view.width().max(view.height());
-        let plot = ((view.width() * scale).round() as u32, (view.height() * scale).round() as u32);
+        let view = map_view(&content, map, max_r.clamp(0.0, 2.0));
+        let plot = equal_aspect_plot(&view);
         let chart = chart_size(plot);
 
         let shared_plan = match runs.first() {
@@ -404,26 +455,8 @@ impl<'s> TrajFigure<'s> {
         let v = self.view;
         let mut chart = build_chart(&chart_area, (v.x0, v.x1), (v.y0, v.y1))?;
 
-        // Outside the map: light grey.
-        if let Some(m) = self.map {
-            chart.draw_series(std::iter::once(Rectangle::new([(v.x0, v.y0), (v.x1, v.y1)], OUTSIDE_MAP.filled())))?;
-            if let Some(inside) = m.intersect(&v) {
-                chart.draw_series(std::iter::once(Rectangle::new(
-                    [(inside.x0, inside.y0), (inside.x1, inside.y1)],
-                    WHITE.filled(),
-                )))?;
-            }
-        }
-        let ticks = ((tick_count(v.x0, v.x1, self.tick), self.tick), (tick_count(v.y0, v.y1, self.tick), self.tick));
-        draw_mesh(&mut chart, "x (m)", "y (m)", ticks)?;
-        if let Some(m) = self.map {
-            let border = [(m.x0, m.y0), (m.x1, m.y0), (m.x1, m.y1), (m.x0, m.y1), (m.x0, m.y0)];
-            for part in clip_polyline(&border, &v) {
-                chart.draw_series(std::iter::once(PathElement::new(part, MUTED.stroke_width(1))))?;
-            }
-        }
-
-        self.draw_obstacles(&mut chart)?;
+        draw_map(&mut chart, self.map, &v, self.tick)?;
+        draw_obstacles(&mut chart, self.scenario, &v)?;
         self.draw_plans(&mut chart)?;
         self.draw_pedestrians(&mut chart, root)?;
         self.draw_robots(&mut chart, root)?;
@@ -433,21 +466,6 @@ impl<'s> TrajFigure<'s> {
         if !self.peds.is_empty() {
             let (_, lh) = legend_size(&self.legend);
             draw_time_bar(&legend_area, (16, 4 + lh as i32 - 8), 150, self.t_hi)?;
-        }
-        Ok(())
-    }
-
-    fn draw_obstacles(&self, chart: &mut Chart<'_, '_>) -> Drawn {
-        for poly in self.scenario.obstacles.polygons() {
-            let pts: Vec<P> = poly.points().iter().copied().map(pt).collect();
-            let clipped = clip_polygon(&pts, &self.view);
-            if clipped.len() < 3 {
-                continue;
-            }
-            let mut closed = clipped.clone();
-            closed.push(clipped[0]);
-            chart.draw_series(std::iter::once(Polygon::new(clipped, OBSTACLE_FILL.filled())))?;
-            chart.draw_series(std::iter::once(PathElement::new(closed, OBSTACLE_EDGE.stroke_width(1))))?;
         }
         Ok(())
     }
@@ -614,6 +632,186 @@ impl<'s> TrajFigure<'s> {
         }
         Ok(())
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Start-position sweep
+// ---------------------------------------------------------------------------------------------
+
+/// The success rates the sweep's legend shows a swatch of.
+const SWEEP_LEGEND_RATES: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
+
+/// Writes the start-position sweep's heat map to `path` (SVG): each cell a square of side
+/// `cell_size` m centred on its start, coloured red (0 %) → yellow → green (100 %) by its success
+/// rate and labelled with it, over `scenario`'s map with its obstacles, the goal (a star) and
+/// the pedestrians' starts, in metres with an equal aspect ratio. A cell without episodes is
+/// grey and says "n/a"; cells with non-finite coordinates are left out.
+pub fn start_sweep_svg(
+    path: &Path,
+    title: &str,
+    scenario: &Scenario,
+    cells: &[SweepCell],
+    cell_size: f64,
+) -> Result<(), ReportError> {
+    if !(cell_size.is_finite() && cell_size > 0.0) {
+        let message = format!("the sweep's cell size must be a length > 0 m, got {cell_size}");
+        return Err(ReportError::Draw { path: path.to_path_buf(), message });
+    }
+    let fig = SweepFigure::new(scenario, cells, cell_size);
+    render(path, fig.size, |root| fig.draw(root, title))
+}
+
+struct SweepFigure<'s> {
+    scenario: &'s Scenario,
+    /// The drawn cells: finite centres only.
+    cells: Vec<&'s SweepCell>,
+    half: f64,
+    goal: P,
+    pedestrians: Vec<P>,
+    view: Rect,
+    map: Option<Rect>,
+    plot: (u32, u32),
+    chart: (u32, u32),
+    size: (u32, u32),
+    legend: Vec<LegendEntry>,
+    tick: f64,
+}
+
+impl<'s> SweepFigure<'s> {
+    fn new(scenario: &'s Scenario, cells: &'s [SweepCell], cell_size: f64) -> Self {
+        let half = cell_size / 2.0;
+        let cells: Vec<&SweepCell> = cells.iter().filter(|c| finite((c.x, c.y))).collect();
+        let robot = &scenario.spec.robot;
+        let goal = (robot.goal[0], robot.goal[1]);
+        let pedestrians: Vec<P> =
+            scenario.spec.crowd.humans.iter().map(|h| (h.start[0], h.start[1])).filter(|&p| finite(p)).collect();
+        let mut content: Vec<P> = vec![goal];
+        content.extend(cells.iter().flat_map(|c| [(c.x - half, c.y - half), (c.x + half, c.y + half)]));
+        content.extend(pedestrians.iter().copied());
+        for poly in scenario.obstacles.polygons() {
+            content.extend(poly.points().iter().copied().map(pt));
+        }
+        let map = Rect::from_bounds(scenario.spec.map.bounds);
+        let view = map_view(&content, map, 0.0);
+        let plot = equal_aspect_plot(&view);
+        let chart = chart_size(plot);
+        let tick = nice_step(view.width().max(view.height()), 8);
+        let mut fig = SweepFigure {
+            scenario,
+            cells,
+            half,
+            goal,
+            pedestrians,
+            view,
+            map,
+            plot,
+            chart,
+            size: (0, 0),
+            legend: Vec::new(),
+            tick,
+        };
+        fig.legend = fig.legend_entries();
+        fig.size = figure_size(chart, legend_size(&fig.legend));
+        fig
+    }
+
+    fn legend_entries(&self) -> Vec<LegendEntry> {
+        let mut e = vec![LegendEntry::new(Swatch::None, "success from each start")];
+        for rate in SWEEP_LEGEND_RATES {
+            e.push(LegendEntry::new(Swatch::Square(success_color(rate), MUTED), percent(rate)));
+        }
+        if self.cells.iter().any(|c| c.episodes == 0) {
+            e.push(LegendEntry::new(Swatch::Square(OUTSIDE_MAP, MUTED), "no episode (n/a)"));
+        }
+        if !self.pedestrians.is_empty() {
+            e.push(LegendEntry::new(Swatch::Dot(time_color(0.0), time_color(1.0)), "pedestrian start"));
+        }
+        if !self.scenario.obstacles.is_empty() {
+            e.push(LegendEntry::new(Swatch::Square(OBSTACLE_FILL, OBSTACLE_EDGE), "obstacle"));
+        }
+        e.push(LegendEntry::new(Swatch::Goal, "goal"));
+        let lo = self.cells.iter().map(|c| c.episodes).min();
+        let hi = self.cells.iter().map(|c| c.episodes).max();
+        let note = match (lo, hi) {
+            (Some(lo), Some(hi)) if lo == hi => {
+                format!("each cell: {lo} episode{} from that start", if lo == 1 { "" } else { "s" })
+            }
+            (Some(lo), Some(hi)) => format!("each cell: {lo}–{hi} episodes from that start"),
+            _ => "no start position".to_string(),
+        };
+        e.push(LegendEntry::note(note));
+        e.push(LegendEntry::note("the robot starts facing the goal"));
+        e
+    }
+
+    fn draw(&self, root: &Area<'_>, title: &str) -> Drawn {
+        root.fill(&WHITE)?;
+        draw_title(root, title, self.size.0)?;
+        let (chart_area, legend_area) = layout(root, self.chart);
+        let v = self.view;
+        let mut chart = build_chart(&chart_area, (v.x0, v.x1), (v.y0, v.y1))?;
+        draw_map(&mut chart, self.map, &v, self.tick)?;
+        draw_obstacles(&mut chart, self.scenario, &v)?;
+        self.draw_cells(&mut chart)?;
+        for &p in &self.pedestrians {
+            if !v.contains(p) {
+                continue;
+            }
+            let c = chart.backend_coord(&p);
+            root.draw(&Circle::new(c, 4, time_color(0.0).filled()))?;
+            root.draw(&Circle::new(c, 4, time_color(1.0).stroke_width(1)))?;
+        }
+        // The percentages last, so that no pedestrian start covers one.
+        self.draw_cell_labels(&chart, root)?;
+        if finite(self.goal) && v.contains(self.goal) {
+            let (x, y) = chart.backend_coord(&self.goal);
+            draw_star(root, (x, y), 11.0)?;
+            let top = chart.backend_coord(&(v.x0, v.y1)).1;
+            let (ty, vpos) = if y - top > 34 { (y - 14, VPos::Bottom) } else { (y + 14, VPos::Top) };
+            draw_label(root, "goal", (x, ty), LEGEND_SIZE, &INK, HPos::Center, vpos)?;
+        }
+        if self.cells.is_empty() {
+            let (cx, cy) = chart.backend_coord(&((v.x0 + v.x1) / 2.0, (v.y0 + v.y1) / 2.0));
+            let s = text_at(LEGEND_SIZE, &MUTED, HPos::Center, VPos::Center);
+            root.draw(&Text::new("no start position".to_string(), (cx, cy), s))?;
+        }
+        draw_legend(&legend_area, &self.legend, 4)?;
+        Ok(())
+    }
+
+    /// The cell's fill: the success ramp, grey without episodes.
+    fn fill(c: &SweepCell) -> RGBColor {
+        c.success_rate().map_or(OUTSIDE_MAP, success_color)
+    }
+
+    /// The squares, clipped to the view, with a white edge between neighbours.
+    fn draw_cells(&self, chart: &mut Chart<'_, '_>) -> Drawn {
+        for c in &self.cells {
+            let square = Rect { x0: c.x - self.half, x1: c.x + self.half, y0: c.y - self.half, y1: c.y + self.half };
+            let Some(shown) = square.intersect(&self.view) else { continue };
+            let corners = [(shown.x0, shown.y0), (shown.x1, shown.y1)];
+            chart.draw_series(std::iter::once(Rectangle::new(corners, Self::fill(c).filled())))?;
+            chart.draw_series(std::iter::once(Rectangle::new(corners, WHITE.stroke_width(1))))?;
+        }
+        Ok(())
+    }
+
+    /// Each cell's success in its middle, the text sized to the square.
+    fn draw_cell_labels(&self, chart: &Chart<'_, '_>, root: &Area<'_>) -> Drawn {
+        let side = (2.0 * self.half * self.plot.0 as f64 / self.view.width()).max(1.0);
+        let size = (0.5 * side).clamp(8.0, LEGEND_SIZE);
+        for c in self.cells.iter().filter(|c| self.view.contains((c.x, c.y))) {
+            let label = c.success_rate().map_or("n/a".to_string(), percent);
+            let s = text_at(size, &ink_on(&Self::fill(c)), HPos::Center, VPos::Center);
+            root.draw(&Text::new(label, chart.backend_coord(&(c.x, c.y)), s))?;
+        }
+        Ok(())
+    }
+}
+
+/// A rate as a whole percentage ("71%").
+fn percent(rate: f64) -> String {
+    format!("{:.0}%", 100.0 * rate)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -948,6 +1146,34 @@ mod tests {
                 && s.contains("25 points")
         );
         assert!(s.contains("episode") && s.contains("return"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn start_sweep_figure_writes_each_cells_success() {
+        let sc = Scenario::load("paper_s1").unwrap();
+        let cell = |x: f64, y: f64, episodes: usize, successes: usize| SweepCell {
+            x,
+            y,
+            episodes,
+            successes,
+            collisions: episodes - successes,
+            mean_time_s: (successes > 0).then_some(14.0),
+        };
+        let cells = vec![cell(-1.5, 0.0, 10, 9), cell(0.0, 0.0, 3, 1), cell(1.5, 0.0, 0, 0), cell(f64::NAN, 0.0, 1, 1)];
+        let dir = temp_dir("sweep");
+        let p = dir.join("sweep.svg");
+        start_sweep_svg(&p, "paper_s1: success by start", &sc, &cells, 1.5).unwrap();
+        let s = read_svg(&p);
+        for needle in ["90%", "33%", "n/a", "100%", "0%", "goal", "pedestrian start", "from that start", "x (m)"] {
+            assert!(s.contains(needle), "missing {needle:?}");
+        }
+        assert!(s.contains("each cell: 0–10 episodes from that start"));
+        let p = dir.join("empty.svg");
+        start_sweep_svg(&p, "nothing", &sc, &[], 1.0).unwrap();
+        assert!(read_svg(&p).contains("no start position"));
+        let err = start_sweep_svg(&dir.join("bad.svg"), "bad", &sc, &cells, 0.0).unwrap_err();
+        assert!(err.to_string().contains("bad.svg") && err.to_string().contains("cell size"), "{err}");
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

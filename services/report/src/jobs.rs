@@ -66,10 +66,16 @@ mod tests {
     fn results_come_back_in_job_order_and_the_first_error_wins() {
         let jobs: Vec<u32> = (0..100).collect();
         for threads in [1, 2, 7] {
-            let out = run_in_order(threads, &jobs, || 0u32, |j, n| {
-                *n += 1;
-                Ok::<_, String>(j * 2)
-            }, || "panic".to_string());
+            let out = run_in_order(
+                threads,
+                &jobs,
+                || 0u32,
+                |j, n| {
+                    *n += 1;
+                    Ok::<_, String>(j * 2)
+                },
+                || "panic".to_string(),
+            );
             assert_eq!(out.unwrap(), jobs.iter().map(|j| j * 2).collect::<Vec<_>>());
             let err = run_in_order(threads, &jobs, || (), |j, _| if *j % 10 == 3 { Err(*j) } else { Ok(*j) }, || 999);
             assert_eq!(err.unwrap_err(), 3);

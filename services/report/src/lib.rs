@@ -12,6 +12,8 @@
 //!   (the paper's Figs. 6 and 8).
 //! * [`curve_svg`] — a generic line chart (reward curve, Fig. 4) with a moving average for long
 //!   series.
+//! * [`start_sweep_svg`] — the start-position sweep as a heat map: success from each start cell
+//!   (red → yellow → green) over the map with the goal and the pedestrians' starts.
 //!
 //! Every function creates the parent directories of its output and reports failures as a
 //! [`ReportError`] naming the file. Empty inputs (no frame, no pedestrian, no obstacle, no
@@ -23,6 +25,8 @@
 //!   in parallel, outputs independent of the thread count) and writes Tables 2–5, the summary,
 //!   the figures and `index.md`. Policies come in as factories, so this crate needs only the
 //!   simulator's `Policy` trait, not the learning code.
+//! * [`sweep`] — success over a grid of robot starts in paper_s1 (the paper's "varied between
+//!   71% and 96%"), every policy on the same jittered crowds, independent of the thread count.
 //! * [`paper`] — the paper's published figures (Tables 2–5), transcribed.
 //! * [`table`] — a table as markdown and CSV.
 //! * [`train_log`] — reading `train_log.csv` for the reward curve.
@@ -38,8 +42,9 @@ mod jobs;
 pub mod paper;
 mod style;
 pub mod suite;
+pub mod sweep;
 pub mod table;
 pub mod train_log;
 
 pub use error::ReportError;
-pub use figures::{curve_svg, distances_svg, trajectories_svg, DISCOMFORT_DISTANCE};
+pub use figures::{curve_svg, distances_svg, start_sweep_svg, trajectories_svg, DISCOMFORT_DISTANCE};

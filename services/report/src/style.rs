@@ -63,17 +63,37 @@ pub(crate) fn series_color(i: usize) -> RGBColor {
     C[i % C.len()]
 }
 
-/// The pedestrian time ramp: light lavender at `t = 0` to dark purple at `t = 1`.
-pub(crate) fn time_color(t: f64) -> RGBColor {
-    const STOPS: [(f64, (f64, f64, f64)); 3] =
-        [(0.0, (206.0, 196.0, 232.0)), (0.5, (128.0, 100.0, 184.0)), (1.0, (45.0, 0.0, 90.0))];
+type Stops = [(f64, (f64, f64, f64)); 3];
+
+/// The colour at `t` of a three-stop ramp over `[0, 1]` (`t` clamped; not finite: 0).
+fn ramp(stops: &Stops, t: f64) -> RGBColor {
     let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
-    let k = if t <= 0.5 { 0 } else { 1 };
-    let (t0, a) = STOPS[k];
-    let (t1, b) = STOPS[k + 1];
+    let k = if t <= stops[1].0 { 0 } else { 1 };
+    let (t0, a) = stops[k];
+    let (t1, b) = stops[k + 1];
     let u = (t - t0) / (t1 - t0);
     let mix = |a: f64, b: f64| (a + (b - a) * u).round().clamp(0.0, 255.0) as u8;
     RGBColor(mix(a.0, b.0), mix(a.1, b.1), mix(a.2, b.2))
+}
+
+/// The pedestrian time ramp: light lavender at `t = 0` to dark purple at `t = 1`.
+pub(crate) fn time_color(t: f64) -> RGBColor {
+    ramp(&[(0.0, (206.0, 196.0, 232.0)), (0.5, (128.0, 100.0, 184.0)), (1.0, (45.0, 0.0, 90.0))], t)
+}
+
+/// The success ramp of the start sweep: red at 0, yellow at ½, green at 1.
+pub(crate) fn success_color(rate: f64) -> RGBColor {
+    ramp(&[(0.0, (215.0, 48.0, 39.0)), (0.5, (252.0, 211.0, 77.0)), (1.0, (26.0, 152.0, 80.0))], rate)
+}
+
+/// Text that reads on `fill`: white on dark colours, ink on light ones.
+pub(crate) fn ink_on(fill: &RGBColor) -> RGBColor {
+    let luma = 0.299 * fill.0 as f64 + 0.587 * fill.1 as f64 + 0.114 * fill.2 as f64;
+    if luma < 140.0 {
+        WHITE
+    } else {
+        INK
+    }
 }
 
 pub(crate) fn text(size: f64, color: &RGBColor) -> TextStyle<'static> {

@@ -82,6 +82,8 @@ pub struct SuiteOutcome {
     pub results: Vec<(Family, Vec<Option<Metrics>>)>,
     /// The bars as markdown, for the report's index.
     pub bars_markdown: String,
+    /// One line per family, success (and time) of every policy, as markdown.
+    pub summary_markdown: String,
 }
 
 /// One layout: every available policy runs it.
@@ -118,8 +120,7 @@ pub fn run_suite(spec: &SuiteSpec<'_>) -> Result<SuiteOutcome, ReportError> {
     // Regroup: family → policy → records in seed order (jobs are in that order already).
     let mut results = Vec::new();
     let mut first_layouts = Vec::new();
-    let mut records: Vec<Vec<Vec<EpisodeRecord>>> =
-        vec![vec![Vec::new(); spec.policies.len()]; spec.families.len()];
+    let mut records: Vec<Vec<Vec<EpisodeRecord>>> = vec![vec![Vec::new(); spec.policies.len()]; spec.families.len()];
     for (job, (scenario, recs)) in jobs.iter().zip(per_layout) {
         if job.index == 0 {
             first_layouts.push(scenario);
@@ -130,7 +131,11 @@ pub fn run_suite(spec: &SuiteSpec<'_>) -> Result<SuiteOutcome, ReportError> {
     }
     for (f, family) in spec.families.iter().enumerate() {
         let metrics = (0..spec.policies.len())
-            .map(|p| running.contains(&p).then(|| Metrics::summarize(&family.name(), &spec.policies[p].name, 0, &records[f][p])))
+            .map(|p| {
+                running
+                    .contains(&p)
+                    .then(|| Metrics::summarize(&family.name(), &spec.policies[p].name, 0, &records[f][p]))
+            })
             .collect();
         results.push((*family, metrics));
     }
@@ -139,8 +144,16 @@ pub fn run_suite(spec: &SuiteSpec<'_>) -> Result<SuiteOutcome, ReportError> {
     w.write_metrics(&results)?;
     w.write_figures(&first_layouts, &records)?;
     let bars_markdown = bars_table(&bars).markdown();
+    let summary_markdown = summary_table(spec, &results).markdown();
     w.write_tables(&results, &bars)?;
-    Ok(SuiteOutcome { files: w.files, episodes: jobs.len() * running.len(), bars, results, bars_markdown })
+    Ok(SuiteOutcome {
+        files: w.files,
+        episodes: jobs.len() * running.len(),
+        bars,
+        results,
+        bars_markdown,
+        summary_markdown,
+    })
 }
 
 /// Runs every available policy on one layout; keeps the trajectories of the first layout.
@@ -165,9 +178,13 @@ fn run_layout(
                 slot.insert(factory().map_err(|message| ReportError::Policy { policy: entry.name.clone(), message })?)
             }
         };
-        let record = run_episode(&mut env, policy.as_mut(), job.index, job.index == 0).map_err(|e| {
-            ReportError::Episode { policy: entry.name.clone(), scenario: name.clone(), seed: job.index, message: e.to_string() }
-        })?;
+        let record =
+            run_episode(&mut env, policy.as_mut(), job.index, job.index == 0).map_err(|e| ReportError::Episode {
+                policy: entry.name.clone(),
+                scenario: name.clone(),
+                seed: job.index,
+                message: e.to_string(),
+            })?;
         out.push(record);
     }
     Ok((scenario, out))
@@ -299,11 +316,36 @@ fn metric_cells(m: &Metrics) -> Vec<String> {
     ]
 }
 
+/// Success / mean time of every policy that ran, one row per family.
+fn summary_table(spec: &SuiteSpec<'_>, results: &[(Family, Vec<Option<Metrics>>)]) -> Table {
+    let ran: Vec<usize> = (0..spec.policies.len()).filter(|&p| results.iter().any(|(_, m)| m[p].is_some())).collect();
+    let header = std::iter::once("family (success / time)".to_string())
+        .chain(ran.iter().map(|&p| spec.policies[p].name.clone()));
+    let mut t = Table::new("Success and mean time per family", header);
+    for (family, metrics) in results {
+        let cells = ran.iter().map(|&p| match &metrics[p] {
+            Some(m) => format!("{} / {}", rate(m.success_rate), opt(m.nav_time_s.map(|t| t.mean), 1)),
+            None => "—".into(),
+        });
+        t.push(std::iter::once(family.name()).chain(cells));
+    }
+    t
+}
+
 fn bars_table(bars: &[Bar]) -> Table {
-    let mut t = Table::new("Social A*'s bars on the scenario families", ["family", "criterion", "threshold", "measured", "result"]);
+    let mut t = Table::new(
+        "Social A*'s bars on the scenario families",
+        ["family", "criterion", "threshold", "measured", "result"],
+    );
     t.left = 3;
     for b in bars {
-        t.push([b.family.clone(), b.criterion.clone(), b.threshold.clone(), b.measured.clone(), if b.met { "met" } else { "NOT met" }.into()]);
+        t.push([
+            b.family.clone(),
+            b.criterion.clone(),
+            b.threshold.clone(),
+            b.measured.clone(),
+            if b.met { "met" } else { "NOT met" }.into(),
+        ]);
     }
     t
 }

@@ -124,7 +124,9 @@ impl Family {
             Family::SquareCrossing => "5–10 people crossing a square (CrowdNav)".into(),
             Family::Corridor => "corridor 2.5–4 m wide, 2–6 people walking against the robot".into(),
             Family::Overtaking => "corridor 2.5–4 m wide, 1–3 people at 0.3–0.5 m/s walking the robot's way".into(),
-            Family::Door => "a wall with a 1.2–1.8 m door, 2–6 people crossing it both ways".into(),
+            Family::Door => {
+                "a wall with a 1.2–1.8 m door, 2–6 people crossing it both ways (opposite ways ≥ 2 s apart)".into()
+            }
             Family::Corner => "an L-turn 2–3.5 m wide, 1–4 people coming round the corner".into(),
             Family::Groups => "2–3 standing groups near the path and the goal, 0–2 walkers".into(),
             Family::Paper(k) => format!("paper_s{k} with each pedestrian's start jittered by up to ±{PAPER_JITTER} m"),
@@ -213,15 +215,7 @@ fn robot(start: [f64; 2], goal: [f64; 2], v_pref: f64) -> RobotSpec {
 }
 
 fn walker(start: [f64; 2], goal: [f64; 2], v_pref: f64) -> HumanSpec {
-    HumanSpec {
-        start,
-        goal: Some(goal),
-        radius: 0.3,
-        v_pref,
-        behavior: Behavior::Goal,
-        waypoints: None,
-        group: None,
-    }
+    HumanSpec { start, goal: Some(goal), radius: 0.3, v_pref, behavior: Behavior::Goal, waypoints: None, group: None }
 }
 
 fn stander(at: [f64; 2]) -> HumanSpec {
@@ -382,7 +376,14 @@ fn door(rng: &mut ChaCha8Rng, wide: bool) -> ScenarioSpec {
         let p = [side * rng.random_range(1.0..5.0), rng.random_range(-4.5..4.5)];
         let g = [-side * rng.random_range(2.0..5.0), rng.random_range(-4.5..4.5)];
         let v = if wide { rng.random_range(0.5..1.4) } else { rng.random_range(0.6..1.2) };
-        if far_apart(p, &humans, 0.9) && (p[0] - start[0]).hypot(p[1] - start[1]) > 1.5 {
+        // People going opposite ways reach the door at least 2 s apart (1.5 s in the wide
+        // spread): social-force walkers meeting head-on in a doorway stand each other off for
+        // good, which real people do not, and no robot could then pass.
+        let arrival = |h: &HumanSpec| h.start[0].abs() / h.v_pref;
+        let gap = if wide { 1.5 } else { 2.0 };
+        let staggered =
+            humans.iter().all(|h| h.start[0].signum() == side || (arrival(h) - p[0].abs() / v).abs() >= gap);
+        if staggered && far_apart(p, &humans, 0.9) && (p[0] - start[0]).hypot(p[1] - start[1]) > 1.5 {
             humans.push(walker(p, g, v));
         }
     }
@@ -392,7 +393,10 @@ fn door(rng: &mut ChaCha8Rng, wide: bool) -> ScenarioSpec {
         time_limit: time_limit(10.0, v_pref),
         robot: robot(start, goal, v_pref),
         crowd: sfm_crowd(humans),
-        obstacles: vec![wall([0.0, -half], [0.0, centre - width / 2.0]), wall([0.0, centre + width / 2.0], [0.0, half])],
+        obstacles: vec![
+            wall([0.0, -half], [0.0, centre - width / 2.0]),
+            wall([0.0, centre + width / 2.0], [0.0, half]),
+        ],
         map: MapSpec { resolution: 0.1, bounds: [[-half, -half], [half, half]] },
     }
 }

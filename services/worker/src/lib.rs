@@ -23,6 +23,7 @@ use socialstar_agent::dqn::Network;
 use socialstar_agent::fastnet::FastNet;
 use socialstar_agent::policy::ValuePolicy;
 use socialstar_agent::procedural;
+use socialstar_agent::replay::NStep;
 use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{
     self as proto, keys, EpisodeSummary, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind,
@@ -55,11 +56,11 @@ pub struct WorkerSettings {
     pub demonstration_updates: u64,
     /// Let the whole cluster take at most this many policy steps per learner update, counted
     /// from the first learner update this worker hears of, in the learner's global step count
-    /// (so 1.0 is one step per update however many workers run, Algorithm 1's ratio and the
-    /// default; 0 = unthrottled). Without it the workers outrun the learner (~10 steps per update on 2
-    /// cores), and a budget in environment steps buys few updates; 2 workers at one step per
-    /// update trained better in 13 minutes than at one per two (BENCHMARKS.md).
-    pub steps_per_update: f64,
+    /// (so 1.0 is one step per update however many workers run; 0 = unthrottled). Default (unset):
+    /// 1 / `agent.train.updates_per_step`, the single-process loop's ratio, so the two trainers
+    /// share one setting. Without it the workers outrun the learner (~10 steps per update on 2
+    /// cores), and a budget in environment steps buys few updates (BENCHMARKS.md).
+    pub steps_per_update: Option<f64>,
     /// Niceness added to the simulation thread (Linux; 0 = none). On shared cores the
     /// network threads that deliver weights, and in `socialstar train` the learner and the
     /// replay, then run first: the simulation is throttled to the learner anyway. Raising it
@@ -79,11 +80,19 @@ impl Default for WorkerSettings {
             demonstrator: false,
             demonstration_episodes: 0,
             demonstration_updates: 0,
-            steps_per_update: 1.0,
+            steps_per_update: None,
             sim_nice: 10,
             max_episodes: 0,
             scenario: None,
         }
+    }
+}
+
+impl WorkerSettings {
+    /// The policy steps allowed per learner update: the setting, else the inverse of the agent's
+    /// `updates_per_step` (unthrottled when that is 0).
+    pub fn steps_per_update(&self, updates_per_step: f64) -> f64 {
+        self.steps_per_update.unwrap_or(if updates_per_step > 0.0 { 1.0 / updates_per_step } else { 0.0 })
     }
 }
 
@@ -178,6 +187,8 @@ struct Slot {
     demonstrating: bool,
     /// Demonstrator mode: (J_t, r_t, Δt) of the episode so far.
     demo: Vec<(JointState, f64, f32)>,
+    /// The episode's transitions made n-step (`agent.dqn.n_step`) before they are published.
+    n_step: NStep,
 }
 
 /// A demonstration transition: the Monte-Carlo return G_t as the reward of a terminal
@@ -340,6 +351,7 @@ fn simulate(
             weight: 1.0,
             demonstrating: demonstrates(k as u64),
             demo: Vec::new(),
+            n_step: NStep::new(a.dqn.n_step, cfg.env.gamma),
         });
     }
     let (mut version, mut global_steps, mut learner_updates) = (0u64, 0u64, 0u64);
@@ -361,10 +373,11 @@ fn simulate(
                 // first update this worker hears of), so the workers cannot spend the step
                 // budget unlearned. Not before: the learner starts only once the replay holds
                 // `min_size` transitions, which the workers must first deliver.
-                if cfg.settings.steps_per_update > 0.0 && learner_updates > 0 {
+                let ratio = cfg.settings.steps_per_update(a.train.updates_per_step);
+                if ratio > 0.0 && learner_updates > 0 {
                     let (s0, u0) = *rl_origin.get_or_insert((global_steps, learner_updates));
                     let taken = global_steps.saturating_sub(s0) as f64;
-                    let (ratio, slack) = (cfg.settings.steps_per_update, a.train.warmup.max(1) as f64);
+                    let slack = a.train.warmup.max(1) as f64;
                     wait_for_learner(inbox, stop, &mut learner_updates, |u| {
                         taken <= slack + ratio * u.saturating_sub(u0) as f64
                     });
@@ -387,6 +400,7 @@ fn simulate(
                 batch.epsilon = epsilon as f32;
             }
             policy.epsilon = epsilon;
+            policy.safe_exploration = a.train.epsilon.safe;
             let env = &mut slot.env;
             layout.observe(env.observation(), env.world().kinematics, n, &mut js);
             let started = Instant::now();
@@ -408,7 +422,10 @@ fn simulate(
             } else {
                 layout.observe(env.observation(), env.world().kinematics, n, &mut js_next);
                 let transition = socialstar_agent::replay::transition(&js, index, &step, &js_next, dt as f64);
-                batch.items.push(TransitionItem { episode: slot.episode, step: slot.step, transition });
+                let episode = slot.episode;
+                slot.n_step.push(slot.step, transition, |step, transition| {
+                    batch.items.push(TransitionItem { episode, step, transition })
+                });
             }
             slot.step += 1;
             let done = step.terminated || step.truncated;

@@ -91,7 +91,10 @@ impl Human {
     }
 
     /// The velocity this pedestrian would like to walk at, advancing its waypoint when reached.
-    pub fn preferred_velocity(&mut self) -> Vec2 {
+    /// A waypoint counts as reached within [`Self::waypoint_tolerance`] only once the way to the
+    /// one after it is clear of `obstacles`: routes turn at door jambs and wall ends, and a
+    /// walker that turned early would press into the jamb and stand there for good.
+    pub fn preferred_velocity(&mut self, obstacles: &ObstacleSet) -> Vec2 {
         if self.behavior == Behavior::Static || self.route.is_empty() {
             return Vec2::zeros();
         }
@@ -109,7 +112,7 @@ impl Human {
                     let speed = self.agent.v_pref.min(dist / 0.5);
                     return to / dist * speed;
                 }
-                _ if dist < self.waypoint_tolerance() => {
+                _ if dist < self.waypoint_tolerance() && (dist < 0.25 || self.sees_next(obstacles)) => {
                     self.next = (self.next + 1) % self.route.len();
                     if self.behavior == Behavior::Loop && self.route.len() == 1 {
                         return Vec2::zeros();
@@ -118,6 +121,18 @@ impl Human {
                 _ => return to / dist * self.agent.v_pref,
             }
         }
+    }
+}
+
+impl Human {
+    /// Whether the straight way from here to the waypoint after the current one keeps this
+    /// pedestrian's disc off every obstacle.
+    fn sees_next(&self, obstacles: &ObstacleSet) -> bool {
+        if obstacles.is_empty() {
+            return true;
+        }
+        let following = (self.next + 1) % self.route.len();
+        obstacles.segment_clear(self.agent.pos, self.route[following], self.agent.radius)
     }
 }
 
@@ -196,13 +211,13 @@ impl Crowd {
         self.trace.extend(self.humans.iter().map(|p| p.agent.pos));
         let robot_slice: &[Agent] = if self.robot_visible { std::slice::from_ref(robot) } else { &[] };
         let Self { humans, model, agents, preferred, groups, trace, .. } = self;
-        Self::gather(humans, agents, preferred, groups);
+        Self::gather(humans, agents, preferred, groups, obstacles);
         let substeps = match model {
             Model::Sfm(m) => {
                 let h = dt / max_substeps as f64;
                 for k in 0..max_substeps {
                     if k > 0 {
-                        Self::gather(humans, agents, preferred, groups);
+                        Self::gather(humans, agents, preferred, groups, obstacles);
                     }
                     m.step(agents, preferred, groups, robot_slice, obstacles, h);
                     Self::scatter(humans, agents, trace);
@@ -228,7 +243,7 @@ impl Crowd {
                 let h = dt / substeps as f64;
                 for k in 0..substeps {
                     if k > 0 {
-                        Self::gather(humans, agents, preferred, groups);
+                        Self::gather(humans, agents, preferred, groups, obstacles);
                     }
                     if !std::mem::take(&mut planned) {
                         m.plan(agents, preferred, robot_slice, h);
@@ -245,12 +260,18 @@ impl Crowd {
 
     /// The models' view of the pedestrians at the start of a sub-step: their discs, preferred
     /// velocities (advancing waypoints that have been reached) and groups.
-    fn gather(humans: &mut [Human], agents: &mut Vec<Agent>, preferred: &mut Vec<Vec2>, groups: &mut Vec<Option<u32>>) {
+    fn gather(
+        humans: &mut [Human],
+        agents: &mut Vec<Agent>,
+        preferred: &mut Vec<Vec2>,
+        groups: &mut Vec<Option<u32>>,
+        obstacles: &ObstacleSet,
+    ) {
         agents.clear();
         preferred.clear();
         groups.clear();
         for human in humans {
-            preferred.push(human.preferred_velocity());
+            preferred.push(human.preferred_velocity(obstacles));
             agents.push(human.agent);
             groups.push(human.group);
         }
@@ -295,7 +316,8 @@ mod tests {
     /// RVO2's `doStep` with its time step at Δt.
     fn one_rvo2_step(humans: &[Human], dt: f64) -> Vec<Vec2> {
         let mut humans = humans.to_vec();
-        let preferred: Vec<Vec2> = humans.iter_mut().map(Human::preferred_velocity).collect();
+        let none = ObstacleSet::default();
+        let preferred: Vec<Vec2> = humans.iter_mut().map(|h| h.preferred_velocity(&none)).collect();
         let mut agents: Vec<Agent> = humans.iter().map(|h| h.agent).collect();
         Orca::new(OrcaParams::default(), &ObstacleSet::default()).step(&mut agents, &preferred, &[], dt);
         agents.iter().map(|a| a.pos).collect()
