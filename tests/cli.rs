@@ -186,7 +186,7 @@ fn train_runs_the_cluster_and_chooses_a_kept_checkpoint() {
     let default = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/default.toml")).unwrap();
     // Small validation set and frequent kept checkpoints, so a 20-second run has several.
     let quick = default
-        .replace("validation_scenarios = 60", "validation_scenarios = 4")
+        .replace("validation_scenarios = 80", "validation_scenarios = 4")
         .replace("validation_episodes = 50", "validation_episodes = 3")
         .replace("warmup = 1000", "warmup = 200");
     assert_ne!(quick, default, "configs/default.toml changed: update this test's replacements");

@@ -1,6 +1,6 @@
 //! Prints, step by step, what a learned Social A\* policy weighed: the robot's pose, d_g, θ to
 //! the local goal, the chosen action and the best four lookahead scores R·scale + γ_s·V(J')
-//! beside standing still. The way to see why a robot dithers or freezes (it shows which value
+//! beside standing still, and where the people within 3 m are. The way to see why a robot dithers or freezes (it shows which value
 //! differences decided); the environment constants come from the checkpoint's own record
 //! ([`registry::load_as_trained`]).
 //!
@@ -56,9 +56,15 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
             order.sort_by(|&a, &b| score(b).total_cmp(&score(a)));
             let top: Vec<String> = order.iter().take(4).map(|&i| format!("{i}:{:.3}", score(i))).collect();
             let nearest = obs.humans.iter().map(|h| (h.pos - obs.pos).norm()).fold(f64::INFINITY, f64::min);
+            let within: Vec<String> = obs
+                .humans
+                .iter()
+                .filter(|h| (h.pos - obs.pos).norm() < 3.0)
+                .map(|h| format!("({:.1},{:.1})", h.pos.x, h.pos.y))
+                .collect();
             println!(
                 "t {:5.2} pos ({:5.2},{:5.2}) heading {:5.2} d_g {:5.2} θ {:5.2} | chose {chosen} {action:?} | \
-                 best {} | stop {:.3} | nearest person {nearest:.2} m",
+                 best {} | stop {:.3} | nearest person {nearest:.2} m, within 3 m {}",
                 obs.time,
                 obs.pos.x,
                 obs.pos.y,
@@ -66,7 +72,8 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 obs.d_g,
                 obs.theta_gl,
                 top.join(" "),
-                score(0)
+                score(0),
+                within.join(" ")
             );
         }
         let step = env.step(action);

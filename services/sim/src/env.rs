@@ -11,7 +11,7 @@ use crate::grid::{astar, smooth_path, DistanceField, OccupancyGrid};
 use crate::obstacles::ObstacleSet;
 use crate::robot::{Action, Motion, Robot};
 use crate::scenario::{Kinematics, Scenario, ScenarioError};
-use rand::SeedableRng;
+use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
@@ -365,13 +365,20 @@ pub enum EnvError {
     NoFreeCell(String),
 }
 
+/// Range of the pedestrians' patience (s): how long each stands blocked before it gives way
+/// ([`crate::crowd::Human::patience_s`]); drawn per pedestrian, so one of two gives way first.
+pub const PATIENCE_S: [f64; 2] = [2.0, 5.0];
+
+/// Room (m) a pedestrian's route keeps from obstacles beyond its own radius, where there is room.
+pub const ROUTE_MARGIN: f64 = 0.2;
+
 /// The simulated episode.
 #[derive(Debug, Clone)]
 pub struct Env {
     scenario: Scenario,
     cfg: EnvConfig,
     world: World,
-    /// Grid inflated by the pedestrians' radius, for their own routes (built when first needed).
+    /// Pedestrians' planning grids by inflation (m), for their own routes (built when first needed).
     human_grids: Vec<(f64, OccupancyGrid)>,
     robot: Robot,
     crowd: Crowd,
@@ -468,6 +475,9 @@ impl Env {
                 route,
                 next: 0,
                 group: p.group,
+                patience_s: scenario_rng.random_range(PATIENCE_S[0]..PATIENCE_S[1]),
+                blocked_s: 0.0,
+                giving_way_s: 0.0,
             });
         }
         let spec = &self.scenario.spec;
@@ -500,14 +510,27 @@ impl Env {
         Ok(&self.observation)
     }
 
-    /// A pedestrian's route from `start` to `goal`: straight with no obstacles, else A* on a
-    /// grid inflated by its radius, shortened to line-of-sight waypoints.
+    /// A pedestrian's route from `start` to `goal`: straight when that keeps [`ROUTE_MARGIN`]
+    /// off every obstacle, else A* on a grid inflated by its radius plus that margin (by its
+    /// radius alone where the margin closes every way), shortened to line-of-sight waypoints.
+    /// The margin matters in doorways: a straight line that grazes a jamb is clear on paper,
+    /// but the walls' social force pushes the walker off it into the wall, where it stays.
     fn route(&mut self, start: Vec2, goal: Vec2, radius: f64) -> Vec<Vec2> {
-        if self.scenario.obstacles.is_empty() || self.scenario.obstacles.segment_clear(start, goal, radius) {
+        let obstacles = &self.scenario.obstacles;
+        if obstacles.is_empty() || obstacles.segment_clear(start, goal, radius + ROUTE_MARGIN) {
             return vec![goal];
         }
+        [radius + ROUTE_MARGIN, radius]
+            .into_iter()
+            .find_map(|inflation| self.plan_route(start, goal, inflation))
+            .unwrap_or_else(|| vec![goal])
+    }
+
+    /// A* from `start` to `goal` on the obstacle grid inflated by `inflation` (built once per
+    /// inflation and kept), or `None` when no way is free.
+    fn plan_route(&mut self, start: Vec2, goal: Vec2, inflation: f64) -> Option<Vec<Vec2>> {
         let spec = &self.scenario.spec;
-        let grid = match self.human_grids.iter().position(|(r, _)| *r == radius) {
+        let grid = match self.human_grids.iter().position(|(r, _)| *r == inflation) {
             Some(i) => &self.human_grids[i].1,
             None => {
                 let [lo, hi] = spec.map.bounds;
@@ -516,9 +539,9 @@ impl Env {
                     Vec2::new(hi[0], hi[1]),
                     spec.map.resolution,
                     &self.scenario.obstacles,
-                    radius,
+                    inflation,
                 );
-                self.human_grids.push((radius, grid));
+                self.human_grids.push((inflation, grid));
                 &self.human_grids.last().expect("just pushed").1
             }
         };
@@ -526,14 +549,13 @@ impl Env {
             Some(c) if !grid.is_occupied(c) => Some(c),
             _ => grid.nearest_free(p),
         };
-        let (Some(s), Some(g)) = (snap(start), snap(goal)) else { return vec![goal] };
-        let Some(path) = astar(grid, s, g) else { return vec![goal] };
+        let path = astar(grid, snap(start)?, snap(goal)?)?;
         let mut points: Vec<Vec2> = std::iter::once(start)
             .chain(path.cells.iter().map(|&c| grid.center(c)))
             .chain(std::iter::once(goal))
             .collect();
         points.dedup();
-        smooth_path(grid, &points)
+        Some(smooth_path(grid, &points))
     }
 
     /// Refreshes the observation for the current true state and local goal.

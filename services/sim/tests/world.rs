@@ -131,3 +131,46 @@ fn astar_follow_walks_around_the_wall_to_the_goal() {
     let rec = run_episode(&mut env, &mut AStarFollow, 0, false).unwrap();
     assert!(rec.steps > 0);
 }
+
+/// A social-force walker whose route bends at a 1.2 m door must get through it. Turning toward
+/// the next waypoint while the jamb still blocks the way pinned walkers to the wall for good.
+#[test]
+fn sfm_walkers_pass_a_narrow_door_on_diagonal_routes() {
+    for (start, goal) in [([-3.0, 3.0], [3.0, -3.0]), ([3.0, -3.5], [-3.0, 3.5]), ([-4.0, -2.5], [4.0, 2.0])] {
+        let text = format!(
+            r#"
+name = "door"
+time_limit = 40.0
+[robot]
+start = [-5.0, -5.0]
+goal = [-5.0, -4.0]
+[crowd]
+model = "sfm"
+[[crowd.humans]]
+start = [{}, {}]
+goal = [{}, {}]
+v_pref = 1.0
+[[obstacles]]
+kind = "segment"
+from = [0.0, -6.0]
+to = [0.0, -0.6]
+[[obstacles]]
+kind = "segment"
+from = [0.0, 0.6]
+to = [0.0, 6.0]
+[map]
+bounds = [[-6.0, -6.0], [6.0, 6.0]]
+"#,
+            start[0], start[1], goal[0], goal[1]
+        );
+        let scenario = Scenario::from_toml(&text, "door.toml", ScenarioLimits::default()).unwrap();
+        let mut env = Env::new(scenario, EnvConfig::default()).unwrap();
+        env.reset(0).unwrap();
+        for _ in 0..80 {
+            env.step(Action::STOP);
+        }
+        let h = &env.humans()[0];
+        let left = (h.agent.pos - nalgebra::Vector2::new(goal[0], goal[1])).norm();
+        assert!(left < 0.5, "walker {start:?}→{goal:?} stands {left:.2} m from its goal at {:?}", h.agent.pos);
+    }
+}

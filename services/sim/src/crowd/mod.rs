@@ -63,7 +63,21 @@ pub struct Human {
     pub next: usize,
     /// Pedestrians with the same group id walk together.
     pub group: Option<u32>,
+    /// How long this pedestrian will stand blocked short of its waypoint before it gives way (s).
+    pub patience_s: f64,
+    /// How long it has stood blocked so far (s).
+    pub blocked_s: f64,
+    /// While positive, it is giving way: backing off from its waypoint (s left).
+    pub giving_way_s: f64,
 }
+
+/// How long a blocked pedestrian backs off (s), and at what share of its preferred speed.
+pub const GIVE_WAY_S: f64 = 2.5;
+const GIVE_WAY_SPEED_SHARE: f64 = 0.7;
+
+/// A pedestrian counts as blocked while it nears its waypoint slower than this share of its
+/// preferred speed.
+const BLOCKED_SPEED_SHARE: f64 = 0.15;
 
 impl Human {
     /// `n` pedestrians from rest on a circle of `radius` (angle i·2π/n + 0.01·i), each walking to
@@ -79,6 +93,9 @@ impl Human {
                     route: vec![-p],
                     next: 0,
                     group: None,
+                    patience_s: f64::INFINITY,
+                    blocked_s: 0.0,
+                    giving_way_s: 0.0,
                 }
             })
             .collect()
@@ -97,6 +114,17 @@ impl Human {
     pub fn preferred_velocity(&mut self, obstacles: &ObstacleSet) -> Vec2 {
         if self.behavior == Behavior::Static || self.route.is_empty() {
             return Vec2::zeros();
+        }
+        if self.giving_way_s > 0.0 {
+            // Back off and to its right (45° off the way it came), clearing the line it blocked.
+            let forward = self.route[self.next] - self.agent.pos;
+            let dist = forward.norm();
+            if dist < 1e-9 {
+                return Vec2::zeros();
+            }
+            let f = forward / dist;
+            let aside = Vec2::new(f.y - f.x, -f.x - f.y) * std::f64::consts::FRAC_1_SQRT_2;
+            return aside * (GIVE_WAY_SPEED_SHARE * self.agent.v_pref);
         }
         loop {
             let target = self.route[self.next];
@@ -125,6 +153,35 @@ impl Human {
 }
 
 impl Human {
+    /// Counts the time this pedestrian has stood blocked short of its waypoint over the last
+    /// `dt`, and makes it give way once that exceeds its patience. Social-force walkers meeting
+    /// head-on where there is no room to pass (a doorway, a narrow corridor) hold each other in
+    /// a standoff for good; people resolve it by one of them stepping back, the less patient first.
+    fn update_patience(&mut self, dt: f64) {
+        if self.giving_way_s > 0.0 {
+            self.giving_way_s -= dt;
+            return;
+        }
+        if self.behavior == Behavior::Static || self.route.is_empty() {
+            return;
+        }
+        let forward = self.route[self.next] - self.agent.pos;
+        let dist = forward.norm();
+        // Progress toward the waypoint, not speed: a walker held in a standoff jitters sideways.
+        let progressing = dist < 1e-9 || self.agent.vel.dot(&forward) / dist >= BLOCKED_SPEED_SHARE * self.agent.v_pref;
+        let arrived =
+            self.behavior == Behavior::Goal && self.next + 1 == self.route.len() && dist < self.waypoint_tolerance();
+        if progressing || arrived {
+            self.blocked_s = 0.0;
+            return;
+        }
+        self.blocked_s += dt;
+        if self.blocked_s >= self.patience_s {
+            self.blocked_s = 0.0;
+            self.giving_way_s = GIVE_WAY_S;
+        }
+    }
+
     /// Whether the straight way from here to the waypoint after the current one keeps this
     /// pedestrian's disc off every obstacle.
     fn sees_next(&self, obstacles: &ObstacleSet) -> bool {
@@ -255,6 +312,9 @@ impl Crowd {
             }
         };
         self.substeps = substeps;
+        for human in &mut self.humans {
+            human.update_patience(dt);
+        }
         debug_assert_eq!(self.trace.len(), (substeps + 1) * n);
     }
 
