@@ -377,8 +377,9 @@ fn door(rng: &mut ChaCha8Rng, wide: bool) -> ScenarioSpec {
         let g = [-side * rng.random_range(2.0..5.0), rng.random_range(-4.5..4.5)];
         let v = if wide { rng.random_range(0.5..1.4) } else { rng.random_range(0.6..1.2) };
         // People going opposite ways reach the door at least 2 s apart (1.5 s in the wide
-        // spread): social-force walkers meeting head-on in a doorway stand each other off for
-        // good, which real people do not, and no robot could then pass.
+        // spread): social-force walkers meeting head-on in a doorway stand each other off
+        // until one gives way (`Human::patience_s`), and a door blocked most of the episode
+        // would test the crowd model more than the robot.
         let arrival = |h: &HumanSpec| h.start[0].abs() / h.v_pref;
         let gap = if wide { 1.5 } else { 2.0 };
         let staggered =
