@@ -226,6 +226,10 @@ fn train_runs_the_cluster_and_chooses_a_kept_checkpoint() {
     let record: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("model.json")).unwrap()).unwrap();
     assert_eq!(record["evaluation"]["circle_crossing"]["episodes"], 5);
-    // Validation (4 procedural + 2 × 3 named episodes) and two confirmation rounds of the same.
-    assert_eq!(record["evaluation"]["validation"]["episodes"], 3 * (4 + 2 * 3), "{record}");
+    // Validation (4 procedural + 3 episodes of each named scenario) and the confirmation rounds
+    // of the same.
+    let train = &record["config"]["agent"]["train"];
+    let named = train["validation_named"].as_array().unwrap().len() as u64;
+    let rounds = 1 + train["confirm_rounds"].as_u64().unwrap();
+    assert_eq!(record["evaluation"]["validation"]["episodes"], rounds * (4 + named * 3), "{record}");
 }

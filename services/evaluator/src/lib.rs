@@ -444,9 +444,13 @@ mod tests {
 
     #[test]
     fn without_a_version_the_average_is_run_and_versions_name_online_weights() {
-        let model = std::fs::read(registry::shipped_model("social-astar").expect("the shipped model")).unwrap();
+        let shipped = registry::shipped_model("social-astar").expect("the shipped model");
+        let model = std::fs::read(&shipped).unwrap();
         let (good, junk) = (Arc::new(model), Arc::new(b"not safetensors".to_vec()));
-        let cfg = config();
+        // A cluster whose learner trains the shipped model's network.
+        let mut cfg = config();
+        let record = socialstar_agent::checkpoint::load_record(&shipped).unwrap();
+        (cfg.agent.network, cfg.agent.actions) = (record.network, record.actions);
         // Online weights that run, an average that cannot: the default query takes the average.
         let v: Versions = Arc::new(Mutex::new(Received {
             online: BTreeMap::from([(7, good.clone())]),
