@@ -71,6 +71,34 @@ pub enum PolicyStatus {
     Unavailable { cell: String, reason: String },
 }
 
+/// One thread's policies, each built from its factory when first needed and kept for the
+/// thread's later jobs (the report, the suite and the sweep all run this way).
+pub(crate) struct PolicyCache(Vec<Option<Box<dyn Policy + Send>>>);
+
+impl PolicyCache {
+    /// Room for every policy of `entries`, none built yet.
+    pub(crate) fn new(entries: &[PolicyEntry]) -> Self {
+        Self(entries.iter().map(|_| None).collect())
+    }
+
+    /// Policy `p` of `entries`, built on first use; `None` when it is not available.
+    pub(crate) fn get(
+        &mut self,
+        entries: &[PolicyEntry],
+        p: usize,
+    ) -> Result<Option<&mut (dyn Policy + Send + 'static)>, ReportError> {
+        let entry = &entries[p];
+        let policy = match &mut self.0[p] {
+            Some(policy) => policy,
+            slot => {
+                let PolicyStatus::Available { factory, .. } = &entry.status else { return Ok(None) };
+                slot.insert(factory().map_err(|message| ReportError::Policy { policy: entry.name.clone(), message })?)
+            }
+        };
+        Ok(Some(policy.as_mut()))
+    }
+}
+
 /// The model a learned policy runs with.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ModelInfo {
@@ -200,10 +228,8 @@ pub fn write_report(spec: &ReportSpec) -> Result<ReportOutcome, ReportError> {
 
 /// Runs `jobs` on `spec.threads` threads; the records come back in job order.
 fn run_jobs(spec: &ReportSpec, scenarios: &[Scenario], jobs: &[Job]) -> Result<Vec<EpisodeRecord>, ReportError> {
-    type Cache = (Vec<Option<Env>>, Vec<Option<Box<dyn Policy + Send>>>);
-    let init = || -> Cache {
-        ((0..scenarios.len()).map(|_| None).collect(), (0..spec.policies.len()).map(|_| None).collect())
-    };
+    type Cache = (Vec<Option<Env>>, PolicyCache);
+    let init = || -> Cache { ((0..scenarios.len()).map(|_| None).collect(), PolicyCache::new(&spec.policies)) };
     crate::jobs::run_in_order(
         spec.threads,
         jobs,
@@ -218,7 +244,7 @@ fn run_job(
     scenarios: &[Scenario],
     job: &Job,
     envs: &mut [Option<Env>],
-    policies: &mut [Option<Box<dyn Policy + Send>>],
+    policies: &mut PolicyCache,
 ) -> Result<EpisodeRecord, ReportError> {
     let entry = &spec.policies[job.policy];
     let scenario = &scenarios[job.scenario];
@@ -229,16 +255,10 @@ fn run_job(
                 .map_err(|e| ReportError::Scenario { scenario: scenario.spec.name.clone(), message: e.to_string() })?,
         ),
     };
-    let policy = match &mut policies[job.policy] {
-        Some(p) => p,
-        slot => {
-            let PolicyStatus::Available { factory, .. } = &entry.status else {
-                return Err(ReportError::Policy { policy: entry.name.clone(), message: "not available".into() });
-            };
-            slot.insert(factory().map_err(|message| ReportError::Policy { policy: entry.name.clone(), message })?)
-        }
+    let Some(policy) = policies.get(&spec.policies, job.policy)? else {
+        return Err(ReportError::Policy { policy: entry.name.clone(), message: "not available".into() });
     };
-    run_episode(env, policy.as_mut(), job.seed, job.record).map_err(|e| ReportError::Episode {
+    run_episode(env, policy, job.seed, job.record).map_err(|e| ReportError::Episode {
         policy: entry.name.clone(),
         scenario: scenario.spec.name.clone(),
         seed: job.seed,
@@ -845,6 +865,17 @@ struct Fig {
     embed: bool,
 }
 
+/// Writes `figs` into index.md: the embedded ones as images, the rest as one line of links.
+fn write_figures(md: &mut String, figs: &[Fig]) {
+    for f in figs.iter().filter(|f| f.embed) {
+        let _ = writeln!(md, "![{}]({})\n\n{}\n", f.caption, f.file, f.caption);
+    }
+    let links: Vec<String> = figs.iter().filter(|f| !f.embed).map(|f| format!("[{}]({})", f.caption, f.file)).collect();
+    if !links.is_empty() {
+        let _ = writeln!(md, "More figures: {}.\n", links.join("; "));
+    }
+}
+
 impl Writer<'_> {
     /// The report's run of the scenario-family suite, under `suite/`.
     fn run_suite(&mut self) -> Result<Option<crate::suite::SuiteOutcome>, ReportError> {
@@ -1221,14 +1252,7 @@ impl Writer<'_> {
         for (s, ((t, tmd), figs)) in tables.into_iter().zip(&scenario_figs).enumerate() {
             let stem = format!("table{}", s + 2);
             let _ = writeln!(md, "## {}\n\n{tmd}\n([{stem}.md]({stem}.md), [{stem}.csv]({stem}.csv))\n", t.title);
-            for f in figs.iter().filter(|f| f.embed) {
-                let _ = writeln!(md, "![{}]({})\n\n{}\n", f.caption, f.file, f.caption);
-            }
-            let links: Vec<String> =
-                figs.iter().filter(|f| !f.embed).map(|f| format!("[{}]({})", f.caption, f.file)).collect();
-            if !links.is_empty() {
-                let _ = writeln!(md, "More figures: {}.\n", links.join("; "));
-            }
+            write_figures(&mut md, figs);
         }
         let _ = writeln!(
             md,
@@ -1246,14 +1270,7 @@ impl Writer<'_> {
                 spec.sweep_layouts,
                 table.markdown()
             );
-            for f in figs.iter().filter(|f| f.embed) {
-                let _ = writeln!(md, "![{}]({})\n\n{}\n", f.caption, f.file, f.caption);
-            }
-            let links: Vec<String> =
-                figs.iter().filter(|f| !f.embed).map(|f| format!("[{}]({})", f.caption, f.file)).collect();
-            if !links.is_empty() {
-                let _ = writeln!(md, "More figures: {}.\n", links.join("; "));
-            }
+            write_figures(&mut md, figs);
         }
         let _ = writeln!(md, "## Training reward curves (Fig. 4)\n");
         if curves.is_empty() && curve_notes.is_empty() {

@@ -20,10 +20,9 @@ use std::path::PathBuf;
 use socialstar_sim::env::{Env, EnvConfig};
 use socialstar_sim::eval::{run_episode, EpisodeRecord, Metrics, Trajectory};
 use socialstar_sim::families::{Family, Split, Spread};
-use socialstar_sim::policy::Policy;
 use socialstar_sim::scenario::Scenario;
 
-use crate::comparison::{run_label, slug, PolicyEntry, PolicyStatus};
+use crate::comparison::{run_label, slug, PolicyCache, PolicyEntry, PolicyStatus};
 use crate::error::ReportError;
 use crate::table::{escape_stars, Table};
 use crate::trajectories_svg;
@@ -109,12 +108,11 @@ pub fn run_suite(spec: &SuiteSpec<'_>) -> Result<SuiteOutcome, ReportError> {
     let jobs: Vec<Job> = (0..spec.families.len())
         .flat_map(|family| (0..spec.seeds as u64).map(move |index| Job { family, index }))
         .collect();
-    type Cache = Vec<Option<Box<dyn Policy + Send>>>;
     let per_layout = crate::jobs::run_in_order(
         spec.threads,
         &jobs,
-        || -> Cache { (0..spec.policies.len()).map(|_| None).collect() },
-        |job, policies: &mut Cache| run_layout(spec, &running, job, policies),
+        || PolicyCache::new(spec.policies),
+        |job, policies: &mut PolicyCache| run_layout(spec, &running, job, policies),
         || ReportError::Invalid("a suite thread panicked".into()),
     )?;
     // Regroup: family → policy → records in seed order (jobs are in that order already).
@@ -161,7 +159,7 @@ fn run_layout(
     spec: &SuiteSpec<'_>,
     running: &[usize],
     job: &Job,
-    policies: &mut [Option<Box<dyn Policy + Send>>],
+    policies: &mut PolicyCache,
 ) -> Result<(Scenario, Vec<EpisodeRecord>), ReportError> {
     let family = spec.families[job.family];
     let name = family.name();
@@ -171,20 +169,13 @@ fn run_layout(
     let mut out = Vec::with_capacity(running.len());
     for &p in running {
         let entry = &spec.policies[p];
-        let policy = match &mut policies[p] {
-            Some(policy) => policy,
-            slot => {
-                let PolicyStatus::Available { factory, .. } = &entry.status else { continue };
-                slot.insert(factory().map_err(|message| ReportError::Policy { policy: entry.name.clone(), message })?)
-            }
-        };
-        let record =
-            run_episode(&mut env, policy.as_mut(), job.index, job.index == 0).map_err(|e| ReportError::Episode {
-                policy: entry.name.clone(),
-                scenario: name.clone(),
-                seed: job.index,
-                message: e.to_string(),
-            })?;
+        let Some(policy) = policies.get(spec.policies, p)? else { continue };
+        let record = run_episode(&mut env, policy, job.index, job.index == 0).map_err(|e| ReportError::Episode {
+            policy: entry.name.clone(),
+            scenario: name.clone(),
+            seed: job.index,
+            message: e.to_string(),
+        })?;
         out.push(record);
     }
     Ok((scenario, out))

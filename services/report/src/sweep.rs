@@ -12,10 +12,9 @@
 use socialstar_sim::env::{Env, EnvConfig, Outcome};
 use socialstar_sim::eval::run_episode;
 use socialstar_sim::families::{Family, Split, Spread};
-use socialstar_sim::policy::Policy;
 use socialstar_sim::scenario::{Scenario, ScenarioLimits};
 
-use crate::comparison::{PolicyEntry, PolicyStatus};
+use crate::comparison::{PolicyCache, PolicyEntry, PolicyStatus};
 use crate::error::ReportError;
 
 /// Episodes per cell by default.
@@ -112,12 +111,11 @@ pub fn run_sweep(spec: &SweepSpec) -> Result<Vec<(usize, Vec<SweepCell>)>, Repor
         .flat_map(|&y| spec.xs.iter().map(move |&x| (x, y)))
         .flat_map(|(x, y)| (0..spec.layouts as u64).map(move |layout| Job { x, y, layout }))
         .collect();
-    type Cache = Vec<Option<Box<dyn Policy + Send>>>;
     let per_job = crate::jobs::run_in_order(
         spec.threads,
         &jobs,
-        || -> Cache { (0..spec.policies.len()).map(|_| None).collect() },
-        |job, policies: &mut Cache| run_job(spec, &running, job, policies),
+        || PolicyCache::new(spec.policies),
+        |job, policies: &mut PolicyCache| run_job(spec, &running, job, policies),
         || ReportError::Invalid("a sweep thread panicked".into()),
     )?;
     // Jobs come cell by cell, `layouts` each, so each chunk is one cell.
@@ -145,7 +143,7 @@ fn run_job(
     spec: &SweepSpec<'_>,
     running: &[usize],
     job: &Job,
-    policies: &mut [Option<Box<dyn Policy + Send>>],
+    policies: &mut PolicyCache,
 ) -> Result<Vec<Tally>, ReportError> {
     let name = format!("{}#{} from ({}, {})", FAMILY.name(), job.layout, job.x, job.y);
     let bad_scenario = |message: String| ReportError::Scenario { scenario: name.clone(), message };
@@ -159,14 +157,8 @@ fn run_job(
     let mut out = Vec::with_capacity(running.len());
     for &p in running {
         let entry = &spec.policies[p];
-        let policy = match &mut policies[p] {
-            Some(policy) => policy,
-            slot => {
-                let PolicyStatus::Available { factory, .. } = &entry.status else { continue };
-                slot.insert(factory().map_err(|message| ReportError::Policy { policy: entry.name.clone(), message })?)
-            }
-        };
-        let record = run_episode(&mut env, policy.as_mut(), job.layout, false).map_err(|e| ReportError::Episode {
+        let Some(policy) = policies.get(spec.policies, p)? else { continue };
+        let record = run_episode(&mut env, policy, job.layout, false).map_err(|e| ReportError::Episode {
             policy: entry.name.clone(),
             scenario: name.clone(),
             seed: job.layout,
