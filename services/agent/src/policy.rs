@@ -15,7 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use socialstar_sim::env::{stream_rng, Frame, Observation, Outcome, RewardConfig, Stream, World};
 use socialstar_sim::policy::Policy;
-use socialstar_sim::robot::Action;
+use socialstar_sim::robot::{Action, Robot};
 use socialstar_sim::scenario::Kinematics;
 
 /// The decision-time search of a learned Social A* policy (`[agent.search]`; SARL* keeps its
@@ -292,17 +292,10 @@ impl ValuePolicy {
         let mut best: Option<(f64, usize)> = None;
         for &(_, i) in &ranked {
             let m = robot.propagate(set.action(i, obs.v_pref, axis), dt);
+            let moved = Robot { pos: m.pos, vel: m.vel, heading: m.heading, ..robot };
+            let local_goal = world.field.local_goal(m.pos, world.lookahead, &mut self.path_scratch);
             let p = &mut self.predicted;
-            p.pos = m.pos;
-            p.vel = m.vel;
-            p.heading = m.heading;
-            p.radius = obs.radius;
-            p.v_pref = obs.v_pref;
-            p.goal = obs.goal;
-            p.local_goal = world.field.local_goal(m.pos, world.lookahead, &mut self.path_scratch);
-            p.d_g = world.field.distance(m.pos);
-            p.theta_gl = socialstar_sim::env::theta_to(m.pos, m.heading, p.local_goal);
-            p.time = obs.time + dt;
+            p.set_robot(&moved, local_goal, world, obs.time + dt);
             p.humans.clear();
             p.humans.extend(obs.humans.iter().map(|h| socialstar_sim::env::HumanObs { pos: h.pos + h.vel * dt, ..*h }));
             self.second.expand_with(&self.predicted, world, &later[k], reward, None);

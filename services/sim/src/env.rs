@@ -267,6 +267,21 @@ impl Frame {
 }
 
 impl Observation {
+    /// Sets the robot's part: its state, and its plan from `world` (goal, d_g, θ to
+    /// `local_goal`) at `time`. The pedestrians are left as they are.
+    pub fn set_robot(&mut self, robot: &Robot, local_goal: Vec2, world: &World, time: f64) {
+        self.pos = robot.pos;
+        self.vel = robot.vel;
+        self.heading = robot.heading;
+        self.radius = robot.radius;
+        self.v_pref = robot.v_pref;
+        self.goal = world.field.goal();
+        self.local_goal = local_goal;
+        self.d_g = world.field.distance(robot.pos);
+        self.theta_gl = theta_to(robot.pos, robot.heading, local_goal);
+        self.time = time;
+    }
+
     /// Fills `out` with J_t keeping the `n` nearest pedestrians.
     pub fn joint_state(&self, n: usize, out: &mut JointState) {
         let (frame, _) = Frame::toward(self.pos, self.local_goal, self.heading);
@@ -560,18 +575,8 @@ impl Env {
 
     /// Refreshes the observation for the current true state and local goal.
     fn observe(&mut self, local_goal: Vec2) {
-        let r = &self.robot;
         let o = &mut self.observation;
-        o.pos = r.pos;
-        o.vel = r.vel;
-        o.heading = r.heading;
-        o.radius = r.radius;
-        o.v_pref = r.v_pref;
-        o.goal = self.world.field.goal();
-        o.local_goal = local_goal;
-        o.d_g = self.world.field.distance(r.pos);
-        o.theta_gl = theta_to(r.pos, r.heading, local_goal);
-        o.time = self.time;
+        o.set_robot(&self.robot, local_goal, &self.world, self.time);
         o.humans.clear();
         let noise = (self.noise_std > 0.0).then(|| Normal::new(0.0, self.noise_std).ok()).flatten();
         for h in self.crowd.humans() {
