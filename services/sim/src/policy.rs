@@ -7,6 +7,7 @@ use crate::crowd::sfm::{SfmParams, SocialForce};
 use crate::crowd::{Agent, MAX_SUBSTEP};
 use crate::env::{Observation, World};
 use crate::geometry::{wrap_angle, Vec2};
+use crate::grid::DistanceField;
 use crate::robot::Action;
 use crate::scenario::Kinematics;
 use std::sync::Arc;
@@ -86,7 +87,10 @@ fn observed_agents(obs: &Observation, out: &mut Vec<Agent>) {
 #[derive(Debug, Clone)]
 pub struct OrcaPolicy {
     params: OrcaParams,
-    orca: Option<(usize, Orca)>,
+    /// ORCA with the obstacles of the map whose field it holds. Holding the field, not its
+    /// address: a freed field's address can come back for the next layout's, which then ran
+    /// among the last layout's walls.
+    orca: Option<(Arc<DistanceField>, Orca)>,
     neighbours: Vec<Agent>,
 }
 
@@ -102,10 +106,9 @@ impl Policy for OrcaPolicy {
     }
 
     fn act(&mut self, obs: &Observation, world: &World) -> Action {
-        // ORCA's obstacle data are built once per map (keyed by the shared field's address).
-        let key = Arc::as_ptr(&world.field) as usize;
-        if self.orca.as_ref().is_none_or(|(k, _)| *k != key) {
-            self.orca = Some((key, Orca::new(self.params, &world.obstacles)));
+        // ORCA's obstacle data are built once per map (the field is shared by its episodes).
+        if self.orca.as_ref().is_none_or(|(field, _)| !Arc::ptr_eq(field, &world.field)) {
+            self.orca = Some((world.field.clone(), Orca::new(self.params, &world.obstacles)));
         }
         let Some((_, orca)) = self.orca.as_mut() else { return Action::STOP };
         observed_agents(obs, &mut self.neighbours);

@@ -174,3 +174,25 @@ bounds = [[-6.0, -6.0], [6.0, 6.0]]
         assert!(left < 0.5, "walker {start:?}→{goal:?} stands {left:.2} m from its goal at {:?}", h.agent.pos);
     }
 }
+
+/// A baseline kept from one layout to the next (as the suite's threads keep theirs) acts on
+/// each as a fresh one would: the ORCA robot once kept a freed map's walls when the next
+/// layout's field came back at the same address.
+#[test]
+fn a_policy_reused_across_layouts_acts_as_a_fresh_one() {
+    use socialstar_sim::crowd::orca::OrcaParams;
+    use socialstar_sim::families::{Family, Split, Spread};
+    let cfg = EnvConfig::default();
+    let mut kept = socialstar_sim::policy::OrcaPolicy::new(OrcaParams::default());
+    for index in 0..12 {
+        let layout = || Family::Corridor.scenario(Split::Test, index, Spread::Test).unwrap();
+        let mut env = Env::new(layout(), cfg).unwrap();
+        let reused = run_episode(&mut env, &mut kept, index, false).unwrap();
+        drop(env);
+        let mut env = Env::new(layout(), cfg).unwrap();
+        let mut fresh = socialstar_sim::policy::OrcaPolicy::new(OrcaParams::default());
+        let alone = run_episode(&mut env, &mut fresh, index, false).unwrap();
+        assert_eq!((reused.outcome, reused.steps), (alone.outcome, alone.steps), "layout {index}");
+        assert_eq!(reused.path_length_m, alone.path_length_m, "layout {index}");
+    }
+}
