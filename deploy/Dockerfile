@@ -9,17 +9,17 @@
 # Stage order matters: Docker's legacy builder (no BuildKit) builds every stage before the
 # target, so `prebuilt` comes before the Rust stage and needs nothing but the base image.
 # Build arguments: BASE_IMAGE (the runtime's Debian), RUST_IMAGE (the build stage's), and
-# GIT_COMMIT (recorded in the checkpoints' JSON, as SOCIALSTAR_GIT_COMMIT).
+# GIT_COMMIT (the source's commit, built into the binary, which records it in the checkpoints'
+# JSON; the `prebuilt` binary carries the commit it was built from on the host).
 ARG BASE_IMAGE=debian:bookworm-slim
 ARG RUST_IMAGE=rust:1-bookworm
 
 # ---- runtime base, shared by both variants: user, data folder, configs. (Few steps: the legacy
 # builder commits an image per instruction.)
 FROM ${BASE_IMAGE} AS base
-ARG GIT_COMMIT=unknown
 # The binary lives in /opt/socialstar/bin, beside configs/: it finds the shipped models
 # (configs/models/) above its own folder.
-ENV SOCIALSTAR_GIT_COMMIT=${GIT_COMMIT} RUST_LOG=info,zenoh=warn NO_COLOR=1 \
+ENV RUST_LOG=info,zenoh=warn NO_COLOR=1 \
     PATH=/opt/socialstar/bin:/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin
 COPY configs/ /opt/socialstar/configs/
 COPY deploy/cluster.toml /opt/socialstar/cluster.toml
@@ -41,6 +41,9 @@ COPY deploy/socialstar-healthcheck target/release/socialstar* /opt/socialstar/bi
 
 # ---- build from source
 FROM ${RUST_IMAGE} AS build
+# The source has no .git here: the build script takes the commit from this variable.
+ARG GIT_COMMIT=unknown
+ENV SOCIALSTAR_GIT_COMMIT=${GIT_COMMIT}
 WORKDIR /src
 COPY Cargo.toml Cargo.lock ./
 COPY proto/ proto/

@@ -1,18 +1,24 @@
 //! The service subcommands (`router`, `replay`, `learner`, `worker`, `evaluator`): one service
-//! per process, for the launcher scripts and docker compose. Each parses its flags, builds the
-//! service's typed config from the run configuration, opens its Zenoh session, serves /metrics
-//! if asked, and runs until Ctrl-C or SIGTERM.
+//! per process, for the launcher scripts and docker compose. Each is the same thin main: load
+//! the run configuration, build the service's config with [`Config`]'s method for it (the
+//! one `socialstar train` uses), open its Zenoh session, serve /metrics if asked, report what
+//! it bound (`--ready-file`), and call the service's `run(config, session, metrics, shutdown)`
+//! until Ctrl-C or SIGTERM.
 
 use crate::config::Config;
+use crate::router;
+use crate::service_args::{service_id, ServiceArgs};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use socialstar_runtime::{prometheus::Registry, shutdown_channel, MetricsServer, ServiceArgs, ShutdownListener};
-use std::path::PathBuf;
+use socialstar_runtime::{prometheus::Registry, shutdown_channel, MetricsServer, ShutdownListener, ZenohArgs};
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use zenoh::Session;
 
 #[derive(Debug, Subcommand)]
 pub enum Service {
     /// A Zenoh router in-process (so no separate zenohd is needed).
-    Router(RouterArgs),
+    Router(ServiceOnly),
     /// The replay buffer.
     Replay(ServiceOnly),
     /// The DDQN learner.
@@ -25,12 +31,6 @@ pub enum Service {
 
 #[derive(Debug, Args)]
 pub struct ServiceOnly {
-    #[command(flatten)]
-    pub service: ServiceArgs,
-}
-
-#[derive(Debug, Args)]
-pub struct RouterArgs {
     #[command(flatten)]
     pub service: ServiceArgs,
 }
@@ -56,16 +56,56 @@ pub struct WorkerArgs {
     pub envs: Option<usize>,
 }
 
-/// Serves the registry on `--metrics` until shutdown.
-async fn metrics(
-    args: &ServiceArgs,
-    registry: &Registry,
-    shutdown: &ShutdownListener,
-) -> Result<Option<MetricsServer>> {
-    match args.metrics {
-        None => Ok(None),
-        Some(addr) => Ok(Some(MetricsServer::start(addr, registry.clone(), shutdown.clone().wait_owned()).await?)),
+/// What a service bound, as `--ready-file` reports it (docs/cli.md).
+#[derive(Debug, serde::Serialize)]
+struct Ready<'a> {
+    service: &'a str,
+    run: &'a str,
+    /// The Zenoh endpoints it listens on (the router's, or `--listen`'s with their real ports).
+    zenoh: Vec<String>,
+    /// Where it serves /metrics, if it does.
+    metrics: Option<SocketAddr>,
+}
+
+/// A service's process around its `run`: the session, /metrics and the ready file.
+struct Process<'a> {
+    name: &'a str,
+    args: &'a ServiceArgs,
+    registry: Registry,
+    shutdown: ShutdownListener,
+}
+
+impl Process<'_> {
+    /// Opens the session, serves /metrics and writes the ready file; the server lasts as long
+    /// as the returned guard.
+    async fn start(&self, zenoh: &ZenohArgs) -> Result<(Session, Option<MetricsServer>)> {
+        let session = socialstar_runtime::open_session(zenoh).await?;
+        let server = match self.args.metrics {
+            None => None,
+            Some(addr) => {
+                Some(MetricsServer::start(addr, self.registry.clone(), self.shutdown.clone().wait_owned()).await?)
+            }
+        };
+        if let Some(path) = &self.args.ready_file {
+            let ready = Ready {
+                service: self.name,
+                run: &self.args.run,
+                zenoh: socialstar_runtime::listening_endpoints(&session).await,
+                metrics: server.as_ref().map(MetricsServer::local_addr),
+            };
+            write_ready(path, &ready)?;
+        }
+        Ok((session, server))
     }
+}
+
+/// Writes the ready file whole or not at all (a temporary file renamed over it), so that a
+/// reader polling for it never sees half of it.
+fn write_ready(path: &Path, ready: &Ready<'_>) -> Result<()> {
+    let text = serde_json::to_string(ready)? + "\n";
+    let tmp = path.with_extension("tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("--ready-file: cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("--ready-file: cannot write {}", path.display()))
 }
 
 pub fn run(service: Service) -> Result<()> {
@@ -74,86 +114,47 @@ pub fn run(service: Service) -> Result<()> {
         let (trigger, shutdown) = shutdown_channel();
         let _signals = trigger.trigger_on_signal();
         let registry = Registry::new();
-        match service {
+        let process = |name, args| Process { name, args, registry: registry.clone(), shutdown: shutdown.clone() };
+        match &service {
             Service::Router(a) => {
-                let mut zargs = a.service.zenoh.clone();
-                zargs.mode = Some(socialstar_runtime::Mode::Router);
-                if zargs.listen.is_empty() {
-                    zargs.listen.push("tcp/0.0.0.0:7447".into());
-                }
-                let session = socialstar_runtime::open_session(&zargs).await?;
-                // The router sees every worker's liveliness token: it exports workers_alive (SPEC §7).
-                let workers = socialstar_runtime::prometheus::IntGauge::new(
-                    "socialstar_workers_alive",
-                    "Workers of this run holding a liveliness token",
-                )?;
-                let workers = socialstar_runtime::register(&registry, workers)?;
-                let key = socialstar_proto::keys::alive_service(&a.service.run, "worker");
-                let _workers = socialstar_runtime::count_liveliness(&session, key, workers).await?;
-                let _m = metrics(&a.service, &registry, &shutdown).await?;
-                tracing::info!(endpoints = ?socialstar_runtime::listening_endpoints(&session).await, "router up");
-                shutdown.clone().wait_owned().await;
-                session.close().await.map_err(|e| anyhow::anyhow!("closing the router: {e}"))?;
-                Ok(())
+                let cfg = Config::load(a.service.config.as_deref())?;
+                let metrics = router::RouterMetrics::register(&registry)?;
+                let (session, _m) = process("router", &a.service).start(&router::router_zenoh(&a.service.zenoh)).await?;
+                router::run(cfg.router(&a.service.run), session, metrics, shutdown).await
             }
             Service::Replay(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
-                let session = socialstar_runtime::open_session(&a.service.zenoh).await?;
-                let m = socialstar_replay::ReplayMetrics::register(&registry)?;
-                let _m = metrics(&a.service, &registry, &shutdown).await?;
-                socialstar_replay::run(&a.service.run, cfg.cluster.replay.clone(), session, m, shutdown).await
+                let metrics = socialstar_replay::ReplayMetrics::register(&registry)?;
+                let (session, _m) = process("replay", &a.service).start(&a.service.zenoh).await?;
+                socialstar_replay::run(cfg.replay(&a.service.run), session, metrics, shutdown).await
             }
             Service::Learner(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
-                let session = socialstar_runtime::open_session(&a.service.zenoh).await?;
-                let m = socialstar_learner::LearnerMetrics::register(&registry)?;
-                let _m = metrics(&a.service, &registry, &shutdown).await?;
-                let mut settings = cfg.cluster.learner.clone();
-                if let Some(dir) = a.checkpoint_dir {
-                    settings.checkpoint_dir = dir;
+                let mut lc = cfg.learner(&a.service.run);
+                if let Some(dir) = &a.checkpoint_dir {
+                    lc.settings.checkpoint_dir = dir.clone();
                 }
-                let lc = socialstar_learner::LearnerConfig {
-                    run: a.service.run.clone(),
-                    env: cfg.env,
-                    agent: cfg.agent.clone(),
-                    settings,
-                    git_commit: crate::train::git_commit(),
-                };
-                socialstar_learner::run(lc, session, m, shutdown).await
+                let metrics = socialstar_learner::LearnerMetrics::register(&registry)?;
+                let (session, _m) = process("learner", &a.service).start(&a.service.zenoh).await?;
+                socialstar_learner::run(lc, session, metrics, shutdown).await
             }
             Service::Worker(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
-                let session = socialstar_runtime::open_session(&a.service.zenoh).await?;
-                let m = socialstar_worker::WorkerMetrics::register(&registry)?;
-                let _m = metrics(&a.service, &registry, &shutdown).await?;
-                let mut settings = cfg.cluster.worker.clone();
-                settings.demonstrator |= a.demonstrator;
+                let metrics = socialstar_worker::WorkerMetrics::register(&registry)?;
+                let (session, _m) = process("worker", &a.service).start(&a.service.zenoh).await?;
+                let mut wc = cfg.worker(&a.service.run, service_id(&a.service, &session));
+                wc.settings.demonstrator |= a.demonstrator;
                 if let Some(k) = a.envs {
-                    anyhow::ensure!((1..=64).contains(&k), "--envs must be in 1..=64, got {k}");
-                    settings.envs = k;
+                    wc.settings.envs = k;
+                    wc.settings.validate().map_err(|m| anyhow::anyhow!("--envs: {m}"))?;
                 }
-                let wc = socialstar_worker::WorkerConfig {
-                    run: a.service.run.clone(),
-                    id: socialstar_runtime::service_id(&a.service, &session),
-                    seed: cfg.agent.train.seed,
-                    env: cfg.env,
-                    agent: cfg.agent.clone(),
-                    settings,
-                };
-                socialstar_worker::run(wc, session, m, shutdown).await
+                socialstar_worker::run(wc, session, metrics, shutdown).await
             }
             Service::Evaluator(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
-                let session = socialstar_runtime::open_session(&a.service.zenoh).await?;
-                let m = socialstar_evaluator::EvaluatorMetrics::register(&registry)?;
-                let _m = metrics(&a.service, &registry, &shutdown).await?;
-                let ec = socialstar_evaluator::EvaluatorConfig {
-                    run: a.service.run.clone(),
-                    env: cfg.env,
-                    agent: cfg.agent.clone(),
-                    settings: cfg.cluster.evaluator.clone(),
-                };
-                socialstar_evaluator::run(ec, session, m, shutdown).await
+                let metrics = socialstar_evaluator::EvaluatorMetrics::register(&registry)?;
+                let (session, _m) = process("evaluator", &a.service).start(&a.service.zenoh).await?;
+                socialstar_evaluator::run(cfg.evaluator(&a.service.run), session, metrics, shutdown).await
             }
         }
     })

@@ -1,5 +1,7 @@
 //! The run configuration: `configs/default.toml` is built in; `--config FILE` replaces it.
-//! Unknown keys are errors that name the file and the key.
+//! Unknown keys are errors that name the file and the key. Each service's own config is built
+//! here, by one method per service that `socialstar <service>` and `socialstar train` both
+//! use, so a setting means the same in a deployment as in training.
 
 use anyhow::{Context, Result};
 use serde::Deserialize;
@@ -32,7 +34,61 @@ pub struct ClusterConfig {
     pub evaluator: socialstar_evaluator::EvaluatorSettings,
 }
 
+/// The commit this binary was built from (`-dirty` for uncommitted tracked changes), recorded
+/// at build time by services/cli/build.rs; `None` for a build outside git without
+/// `SOCIALSTAR_GIT_COMMIT`.
+pub fn git_commit() -> Option<String> {
+    option_env!("SOCIALSTAR_BUILD_COMMIT").map(str::to_owned)
+}
+
 impl Config {
+    /// The router's config for run `run`.
+    pub fn router(&self, run: &str) -> crate::router::RouterConfig {
+        crate::router::RouterConfig { run: run.to_owned() }
+    }
+
+    /// The replay's config: its capacity is the agent's `dqn.replay_capacity` (the one key for
+    /// it), and it serves nothing before the learner's `train.warmup` transitions.
+    pub fn replay(&self, run: &str) -> socialstar_replay::ReplayConfig {
+        let mut settings = self.cluster.replay.clone();
+        settings.capacity = self.agent.dqn.replay_capacity;
+        settings.min_size = settings.min_size.max(self.agent.train.warmup);
+        socialstar_replay::ReplayConfig { run: run.to_owned(), settings }
+    }
+
+    /// The learner's config, recording this build's commit in its checkpoints.
+    pub fn learner(&self, run: &str) -> socialstar_learner::LearnerConfig {
+        socialstar_learner::LearnerConfig {
+            run: run.to_owned(),
+            env: self.env,
+            agent: self.agent.clone(),
+            settings: self.cluster.learner.clone(),
+            git_commit: git_commit(),
+        }
+    }
+
+    /// Worker `id`'s config.
+    pub fn worker(&self, run: &str, id: String) -> socialstar_worker::WorkerConfig {
+        socialstar_worker::WorkerConfig {
+            run: run.to_owned(),
+            id,
+            seed: self.agent.train.seed,
+            env: self.env,
+            agent: self.agent.clone(),
+            settings: self.cluster.worker.clone(),
+        }
+    }
+
+    /// The evaluator's config.
+    pub fn evaluator(&self, run: &str) -> socialstar_evaluator::EvaluatorConfig {
+        socialstar_evaluator::EvaluatorConfig {
+            run: run.to_owned(),
+            env: self.env,
+            agent: self.agent.clone(),
+            settings: self.cluster.evaluator.clone(),
+        }
+    }
+
     /// Reads `path`, or the built-in default when `None`.
     pub fn load(path: Option<&Path>) -> Result<Self> {
         match path {
@@ -85,8 +141,20 @@ impl Config {
         }
         anyhow::ensure!(r.goal_offset_radii > 0.0, "`env.reward.goal_offset_radii` must be > 0");
         self.agent.validate().map_err(|m| anyhow::anyhow!("in [agent]: {m}"))?;
-        self.cluster.replay.validate().map_err(|m| anyhow::anyhow!("in [cluster.replay]: {m}"))?;
-        Ok(())
+        self.cluster.validate()
+    }
+}
+
+impl ClusterConfig {
+    /// Every `[cluster.*]` table's own checks; the message names the table and the key.
+    pub fn validate(&self) -> Result<()> {
+        let table = |name: &str, checked: std::result::Result<(), String>| {
+            checked.map_err(|m| anyhow::anyhow!("in [cluster.{name}]: {m}"))
+        };
+        table("worker", self.worker.validate())?;
+        table("replay", self.replay.validate())?;
+        table("learner", self.learner.validate())?;
+        table("evaluator", self.evaluator.validate())
     }
 }
 
@@ -104,6 +172,39 @@ mod tests {
         let err = Config::parse("[env]\nlookahed = 2.0\n", "x.toml").unwrap_err();
         let msg = format!("{err:#}");
         assert!(msg.contains("x.toml") && msg.contains("lookahed"), "{msg}");
+    }
+
+    #[test]
+    fn every_cluster_table_names_its_bad_key() {
+        for (text, table, key) in [
+            ("[cluster.worker]\nenvs = 0\n", "cluster.worker", "envs"),
+            ("[cluster.worker]\npublish_batch = 0\n", "cluster.worker", "publish_batch"),
+            ("[cluster.learner]\nprefetch = 0\n", "cluster.learner", "prefetch"),
+            ("[cluster.learner]\npublish_every = 0\n", "cluster.learner", "publish_every"),
+            ("[cluster.learner]\nqueries_in_flight = 0\n", "cluster.learner", "queries_in_flight"),
+            ("[cluster.evaluator]\nperiodic_every_s = inf\n", "cluster.evaluator", "periodic_every_s"),
+            ("[cluster.evaluator]\nperiodic_every_s = 1e-9\n", "cluster.evaluator", "periodic_every_s"),
+            ("[cluster.evaluator]\nkeep_versions = 0\n", "cluster.evaluator", "keep_versions"),
+            ("[cluster.replay]\nsnapshot_every_s = inf\n", "cluster.replay", "snapshot_every_s"),
+            ("[cluster.replay]\nmax_batch = 0\n", "cluster.replay", "max_batch"),
+        ] {
+            let err = Config::parse(text, "c.toml").unwrap_err();
+            let msg = format!("{err:#}");
+            assert!(msg.contains("c.toml") && msg.contains(table) && msg.contains(key), "{text}: {msg}");
+        }
+    }
+
+    #[test]
+    fn the_replay_capacity_has_one_key_and_every_service_config_is_built_alike() {
+        // `[cluster.replay] capacity` is not a key: `agent.dqn.replay_capacity` is.
+        let err = Config::parse("[cluster.replay]\ncapacity = 10\n", "c.toml").unwrap_err();
+        assert!(format!("{err:#}").contains("capacity"), "{err:#}");
+        let cfg = Config::parse("[agent.dqn]\nreplay_capacity = 1234\n[agent.train]\nwarmup = 2000\n", "c.toml").unwrap();
+        let replay = cfg.replay("r1");
+        assert_eq!((replay.run.as_str(), replay.settings.capacity, replay.settings.min_size), ("r1", 1234, 2000));
+        assert_eq!(cfg.learner("r1").git_commit, git_commit());
+        assert_eq!(cfg.worker("r1", "w7".into()).id, "w7");
+        assert_eq!(cfg.evaluator("r1").settings, cfg.cluster.evaluator);
     }
 
     #[test]

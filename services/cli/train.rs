@@ -49,21 +49,6 @@ pub struct TrainArgs {
     single_process: bool,
 }
 
-/// The commit the binary runs from, if this is a git checkout, with `-dirty` when tracked files
-/// differ from it (a model trained from uncommitted code must not claim a commit).
-pub fn git_commit() -> Option<String> {
-    if let Ok(c) = std::env::var("SOCIALSTAR_GIT_COMMIT") {
-        return Some(c);
-    }
-    let git = |args: &[&str]| {
-        let out = std::process::Command::new("git").args(args).output().ok()?;
-        out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
-    };
-    let head = git(&["rev-parse", "HEAD"])?;
-    let dirty = git(&["status", "--porcelain", "--untracked-files=no"]).is_some_and(|s| !s.is_empty());
-    Some(if dirty { format!("{head}-dirty") } else { head })
-}
-
 pub fn run(args: TrainArgs) -> Result<()> {
     let mut cfg = Config::load(args.config.as_deref())?;
     if let Some(s) = args.seed {
@@ -99,7 +84,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
     };
     let policy = cfg.agent.network.layout.policy_name();
     let (chosen, validation) = if args.single_process {
-        let summary = train(&cfg.agent, &cfg.env, policy, out, git_commit(), &mut on_episode).context("training")?;
+        let summary = train(&cfg.agent, &cfg.env, policy, out, crate::config::git_commit(), &mut on_episode).context("training")?;
         eprintln!(
             "trained {} episodes, {} steps, {} updates in {:.0} s",
             summary.episodes, summary.env_steps, summary.updates, summary.wall_time_s

@@ -64,63 +64,38 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
         .await
         .map_err(|e| anyhow::anyhow!("subscribing to episodes: {e}"))?;
     let checkpoint_dir = out.join("checkpoints");
+
     let mut tasks = tokio::task::JoinSet::new();
+    // The router stops last, once every service has said goodbye through it.
+    let (stop_router, router_shutdown) = shutdown_channel();
+    let metrics = crate::router::RouterMetrics::register(&Registry::new())?;
+    let router = tokio::spawn(crate::router::run(cfg.router(RUN), router, metrics, router_shutdown));
 
     let session = socialstar_runtime::open_session(&peer).await?;
     let metrics = socialstar_replay::ReplayMetrics::register(&Registry::new())?;
-    let mut replay = cfg.cluster.replay.clone();
-    replay.capacity = cfg.agent.dqn.replay_capacity;
-    replay.min_size = replay.min_size.max(cfg.agent.train.warmup);
-    tasks.spawn(socialstar_replay::run(RUN, replay, session, metrics, shutdown.clone()));
+    tasks.spawn(socialstar_replay::run(cfg.replay(RUN), session, metrics, shutdown.clone()));
 
-    let registry = Registry::new();
-    let learner_metrics = socialstar_learner::LearnerMetrics::register(&registry)?;
-    let mut settings = cfg.cluster.learner.clone();
-    settings.checkpoint_dir = checkpoint_dir.clone();
-    let lc = socialstar_learner::LearnerConfig {
-        run: RUN.into(),
-        env: cfg.env,
-        agent: cfg.agent.clone(),
-        settings,
-        git_commit: crate::train::git_commit(),
-    };
+    let learner_metrics = socialstar_learner::LearnerMetrics::register(&Registry::new())?;
+    let mut lc = cfg.learner(RUN);
+    lc.settings.checkpoint_dir = checkpoint_dir.clone();
     let session = socialstar_runtime::open_session(&peer).await?;
     tasks.spawn(socialstar_learner::run(lc, session, learner_metrics.clone(), shutdown.clone()));
 
     for k in 0..workers {
         let session = socialstar_runtime::open_session(&peer).await?;
-        let wc = socialstar_worker::WorkerConfig {
-            run: RUN.into(),
-            id: format!("worker-{k}"),
-            seed: cfg.agent.train.seed,
-            env: cfg.env,
-            agent: cfg.agent.clone(),
-            settings: cfg.cluster.worker.clone(),
-        };
-        tasks.spawn(socialstar_worker::run(
-            wc,
-            session,
-            socialstar_worker::WorkerMetrics::register(&Registry::new())?,
-            shutdown.clone(),
-        ));
+        let metrics = socialstar_worker::WorkerMetrics::register(&Registry::new())?;
+        tasks.spawn(socialstar_worker::run(cfg.worker(RUN, format!("worker-{k}")), session, metrics, shutdown.clone()));
     }
 
-    let mut es = cfg.cluster.evaluator.clone();
-    if es.log_path.is_none() {
-        es.log_path = Some(out.join("eval_log.csv"));
+    // Training evaluates every 120 s into the run folder unless the configuration says otherwise.
+    let mut ec = cfg.evaluator(RUN);
+    ec.settings.log_path.get_or_insert_with(|| out.join("eval_log.csv"));
+    if ec.settings.periodic_every_s == 0.0 {
+        ec.settings.periodic_every_s = 120.0;
     }
-    if es.periodic_every_s <= 0.0 {
-        es.periodic_every_s = 120.0;
-    }
-    let ec =
-        socialstar_evaluator::EvaluatorConfig { run: RUN.into(), env: cfg.env, agent: cfg.agent.clone(), settings: es };
     let session = socialstar_runtime::open_session(&peer).await?;
-    tasks.spawn(socialstar_evaluator::run(
-        ec,
-        session,
-        socialstar_evaluator::EvaluatorMetrics::register(&Registry::new())?,
-        shutdown.clone(),
-    ));
+    let metrics = socialstar_evaluator::EvaluatorMetrics::register(&Registry::new())?;
+    tasks.spawn(socialstar_evaluator::run(ec, session, metrics, shutdown.clone()));
 
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let log_path = out.join("train_log.csv");
@@ -176,6 +151,7 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
         res.context("a service panicked")??;
     }
     let _ = watcher.close().await;
-    let _ = router.close().await;
+    stop_router.trigger();
+    router.await.context("the router panicked")??;
     Ok(checkpoint_dir.join("latest.safetensors"))
 }

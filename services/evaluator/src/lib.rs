@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 use socialstar_agent::registry;
 use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{self as proto, keys, EvalLimits, EvalReply, EvalRequest, Weights, WeightsKind};
-use socialstar_runtime::ShutdownListener;
+use socialstar_runtime::{check_period, check_range, ShutdownListener};
 use socialstar_sim::env::{Env, EnvConfig};
 use socialstar_sim::eval::{evaluate, Metrics};
 use socialstar_sim::policy::Policy;
@@ -53,6 +53,20 @@ pub struct EvaluatorSettings {
     /// those weights (they would not fit, or would mean another policy).
     pub trained_policy: Option<String>,
     pub limits: EvalLimits,
+}
+
+impl EvaluatorSettings {
+    /// Checks every key; messages name it.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_period("periodic_every_s", self.periodic_every_s)?;
+        check_range("limits.max_episodes", self.limits.max_episodes, 1..=1_000_000)?;
+        check_range("periodic_episodes", self.periodic_episodes, 1..=self.limits.max_episodes)?;
+        check_range("keep_versions", self.keep_versions, 1..=1024)?;
+        if self.periodic_scenario.trim().is_empty() {
+            return Err("`periodic_scenario` is empty".into());
+        }
+        Ok(())
+    }
 }
 
 impl Default for EvaluatorSettings {
@@ -229,8 +243,9 @@ pub async fn run(
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
     keys::check_name("run", &cfg.run)?;
+    cfg.settings.validate().map_err(|m| anyhow::anyhow!("[cluster.evaluator]: {m}"))?;
     let versions: Versions = Arc::new(Mutex::new(Received::default()));
-    let keep = cfg.settings.keep_versions.max(1);
+    let keep = cfg.settings.keep_versions;
     let mut subscribers = Vec::new();
     for (kind, key) in
         [(WeightsKind::Policy, keys::weights_policy(&cfg.run)), (WeightsKind::Average, keys::weights_average(&cfg.run))]

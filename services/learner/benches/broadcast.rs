@@ -19,7 +19,7 @@ use prometheus::core::Collector;
 use prometheus::Histogram;
 use socialstar_agent::train::AgentConfig;
 use socialstar_learner::{LearnerConfig, LearnerMetrics, LearnerSettings, Sampling};
-use socialstar_replay::{ReplayMetrics, ReplaySettings};
+use socialstar_replay::{ReplayConfig, ReplayMetrics, ReplaySettings};
 use socialstar_runtime::{prometheus::Registry, shutdown_channel, Mode, ZenohArgs};
 use socialstar_sim::env::EnvConfig;
 use socialstar_worker::{WorkerConfig, WorkerMetrics, WorkerSettings};
@@ -99,8 +99,7 @@ async fn main() -> Result<()> {
     let replay = ReplaySettings { min_size: agent.train.warmup, ..ReplaySettings::default() };
     let metrics = ReplayMetrics::register(&Registry::new())?;
     tasks.spawn(socialstar_replay::run(
-        RUN,
-        replay,
+        ReplayConfig { run: RUN.into(), settings: replay },
         socialstar_runtime::open_session(&peer).await?,
         metrics,
         shutdown.clone(),

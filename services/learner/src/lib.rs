@@ -22,7 +22,7 @@ use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{
     self as proto, keys, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Weights, WeightsKind,
 };
-use socialstar_runtime::ShutdownListener;
+use socialstar_runtime::{check_range, ShutdownListener};
 use socialstar_sim::env::EnvConfig;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -61,6 +61,16 @@ pub struct LearnerSettings {
     pub max_updates: u64,
     /// Wait between sample queries the replay answered empty (ms).
     pub poll_ms: u64,
+}
+
+impl LearnerSettings {
+    /// Checks every key; messages name it.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_range("publish_every", self.publish_every, 1..=u64::MAX)?;
+        check_range("prefetch", self.prefetch, 1..=1024)?;
+        check_range("queries_in_flight", self.queries_in_flight, 1..=64)?;
+        check_range("poll_ms", self.poll_ms, 1..=60_000)
+    }
 }
 
 impl Default for LearnerSettings {
@@ -155,6 +165,8 @@ pub async fn run(
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
     keys::check_name("run", &cfg.run)?;
+    cfg.settings.validate().map_err(|m| anyhow::anyhow!("[cluster.learner]: {m}"))?;
+    cfg.agent.validate().map_err(|m| anyhow::anyhow!("[agent]: {m}"))?;
     let policy_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_policy(&cfg.run)).await?;
     let target_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_target(&cfg.run)).await?;
     let average_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_average(&cfg.run)).await?;
@@ -163,7 +175,7 @@ pub async fn run(
         .declare_token(keys::alive(&cfg.run, "learner", &session.zid().to_string()))
         .await
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
-    let (tx, rx) = tokio::sync::mpsc::channel::<SampleReply>(cfg.settings.prefetch.max(1));
+    let (tx, rx) = tokio::sync::mpsc::channel::<SampleReply>(cfg.settings.prefetch);
     let stop = Arc::new(AtomicBool::new(false));
     let current_version = Arc::new(AtomicU64::new(0));
 
@@ -172,13 +184,13 @@ pub async fn run(
     // Stream serving: the subscriber queues what the replay pushes; `wanted` (batches asked
     // for since start) rises by one per batch taken, so `prefetch` stay in flight.
     let learner_id = session.zid().to_string();
-    let wanted = Arc::new(AtomicU64::new(cfg.settings.prefetch.max(1) as u64));
+    let wanted = Arc::new(AtomicU64::new(cfg.settings.prefetch as u64));
     let demand_pub = socialstar_runtime::reliable_publisher(&session, keys::replay_demand(&cfg.run)).await?;
     let priorities_pub = socialstar_runtime::reliable_publisher(&session, keys::replay_priorities(&cfg.run)).await?;
     let _stream = match cfg.settings.sampling {
         Sampling::Query => {
             // Several queries in flight, so one round trip's latency never idles the updates.
-            for _ in 0..cfg.settings.queries_in_flight.max(1) {
+            for _ in 0..cfg.settings.queries_in_flight {
                 prefetchers.push(tokio::spawn(prefetch(
                     session.clone(),
                     cfg.run.clone(),
@@ -186,7 +198,7 @@ pub async fn run(
                     tx.clone(),
                     stop.clone(),
                     metrics.rejected.clone(),
-                    Duration::from_millis(cfg.settings.poll_ms.max(1)),
+                    Duration::from_millis(cfg.settings.poll_ms),
                 )));
             }
             None
@@ -340,9 +352,9 @@ fn train_loop(
     if let Some(r) = &resumed {
         learner.set_updates(r.updates);
     }
-    let publish_every = s.publish_every.max(1);
+    let publish_every = s.publish_every;
     let mut policy_version = learner.updates() / publish_every;
-    let mut target_version = learner.updates() / a.dqn.target_update.max(1);
+    let mut target_version = learner.updates() / a.dqn.target_update;
     let mut batch = TransitionBatch::with_layout(cfg.env.observed_humans, a.network.layout);
     let mut buf = Vec::new();
     let mut send =
@@ -421,7 +433,7 @@ fn train_loop(
             metrics.weights_version.set(policy_version as i64);
             version_out.store(policy_version, Ordering::Relaxed);
         }
-        if learner.updates() % a.dqn.target_update.max(1) == 0 {
+        if learner.updates() % a.dqn.target_update == 0 {
             target_version += 1;
             send(WeightsKind::Target, target_version, &learner, env_steps, &mut buf)?;
         }

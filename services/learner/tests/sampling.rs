@@ -5,7 +5,7 @@
 use socialstar_agent::train::AgentConfig;
 use socialstar_learner::{LearnerConfig, LearnerMetrics, LearnerSettings, Sampling};
 use socialstar_proto::{self as proto, keys, JointState, Transition, TransitionBatch, TransitionItem};
-use socialstar_replay::{ReplayMetrics, ReplaySettings};
+use socialstar_replay::{ReplayConfig, ReplayMetrics, ReplaySettings};
 use socialstar_runtime::{prometheus::Registry, shutdown_channel, ZenohArgs};
 use socialstar_sim::env::EnvConfig;
 use std::time::{Duration, Instant};
@@ -49,7 +49,7 @@ async fn train(sampling: Sampling, prioritized: bool) -> anyhow::Result<ReplayMe
     let replay_metrics = ReplayMetrics::register(&Registry::new())?;
     let settings = ReplaySettings { min_size: 128, prioritized, ..ReplaySettings::default() };
     let replay =
-        tokio::spawn(socialstar_replay::run(RUN, settings, replay_session, replay_metrics.clone(), shutdown.clone()));
+        tokio::spawn(socialstar_replay::run(ReplayConfig { run: RUN.into(), settings }, replay_session, replay_metrics.clone(), shutdown.clone()));
 
     let dir = tempfile::tempdir()?;
     let mut agent = AgentConfig::default();

@@ -6,7 +6,7 @@
 //! `cargo bench -p socialstar-replay --bench throughput [-- SECONDS]`
 
 use socialstar_proto::{self as proto, keys, JointState, Transition, TransitionBatch, TransitionItem};
-use socialstar_replay::{ReplayMetrics, ReplaySettings};
+use socialstar_replay::{ReplayConfig, ReplayMetrics, ReplaySettings};
 use socialstar_runtime::{prometheus::Registry, shutdown_channel, Mode, ZenohArgs};
 use std::time::{Duration, Instant};
 
@@ -51,7 +51,7 @@ async fn measure(via_router: bool, seconds: f64) -> anyhow::Result<f64> {
     let metrics = ReplayMetrics::register(&registry)?;
     let (trigger, shutdown) = shutdown_channel();
     let settings = ReplaySettings { capacity: 200_000, ..ReplaySettings::default() };
-    let replay = tokio::spawn(socialstar_replay::run("bench", settings, replay_session, metrics.clone(), shutdown));
+    let replay = tokio::spawn(socialstar_replay::run(ReplayConfig { run: "bench".into(), settings }, replay_session, metrics.clone(), shutdown));
     let producer = socialstar_runtime::open_session(&ZenohArgs {
         connect: vec![producer_connect],
         no_multicast_scouting: true,

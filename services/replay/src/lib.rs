@@ -10,20 +10,19 @@
 //! data has arrived); messages that do not decode, or whose worker id disagrees with their
 //! key, are counted and dropped.
 
+mod memory;
+mod snapshot;
 mod sumtree;
 
-use anyhow::{Context, Result};
+pub use memory::{plausible, Memory};
+
+use anyhow::Result;
 use prometheus::{IntCounter, IntCounterVec, IntGauge, Registry};
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use socialstar_proto::{
-    self as proto, keys, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Transition, TransitionBatch,
-};
-use socialstar_runtime::ShutdownListener;
+use socialstar_proto::{self as proto, keys, PriorityUpdate, SampleRequest, StreamDemand, TransitionBatch};
+use socialstar_runtime::{check_period, check_range, ShutdownListener};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
-use sumtree::SumTree;
 use zenoh::qos::{CongestionControl, Reliability};
 use zenoh::Session;
 
@@ -37,7 +36,9 @@ const STREAM_BURST: usize = 8;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReplaySettings {
-    /// Transitions kept (Table 1: 50000).
+    /// Transitions kept (Table 1: 50000). Not a key of its own: the config builder sets it from
+    /// `agent.dqn.replay_capacity`, which the single-process trainer uses too.
+    #[serde(skip)]
     pub capacity: usize,
     /// No batch is served below this many stored transitions.
     pub min_size: usize,
@@ -85,23 +86,23 @@ impl Default for ReplaySettings {
 impl ReplaySettings {
     /// Checks every key; messages name it.
     pub fn validate(&self) -> std::result::Result<(), String> {
-        if self.capacity == 0 || self.max_batch == 0 {
-            return Err("`capacity` and `max_batch` must be ≥ 1".into());
-        }
-        for (key, v, lo, hi) in [
-            ("samples_per_insert", self.samples_per_insert, 0.0, 1e6),
-            ("error_buffer", self.error_buffer, 0.0, f64::MAX),
-            ("priority_alpha", self.priority_alpha, 0.0, 1.0),
-            ("priority_beta", self.priority_beta, 0.0, 1.0),
-            ("priority_epsilon", self.priority_epsilon, 1e-12, 1e6),
-            ("snapshot_every_s", self.snapshot_every_s, 0.0, 1e9),
-        ] {
-            if !(v.is_finite() && v >= lo && v <= hi) {
-                return Err(format!("`{key}` must be in [{lo}, {hi}], got {v}"));
-            }
-        }
-        Ok(())
+        check_range("capacity", self.capacity, 1..=1 << 30)?;
+        check_range("min_size", self.min_size, 1..=1 << 30)?;
+        check_range("max_batch", self.max_batch, 1..=1 << 20)?;
+        check_range("samples_per_insert", self.samples_per_insert, 0.0..=1e6)?;
+        check_range("error_buffer", self.error_buffer, 0.0..=f64::MAX)?;
+        check_range("priority_alpha", self.priority_alpha, 0.0..=1.0)?;
+        check_range("priority_beta", self.priority_beta, 0.0..=1.0)?;
+        check_range("priority_epsilon", self.priority_epsilon, 1e-12..=1e6)?;
+        check_period("snapshot_every_s", self.snapshot_every_s)
     }
+}
+
+/// Everything the replay runs with.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayConfig {
+    pub run: String,
+    pub settings: ReplaySettings,
 }
 
 /// The replay's metrics (SPEC §7).
@@ -135,221 +136,6 @@ impl ReplayMetrics {
     }
 }
 
-/// The memory: a ring of transitions with the policy version that acted, and the limiter's
-/// counters.
-pub struct Memory {
-    settings: ReplaySettings,
-    items: Vec<(Transition, u64)>,
-    /// The id (insertion number) of each slot's transition.
-    ids: Vec<u64>,
-    head: usize,
-    inserted: u64,
-    /// Transitions accepted before a restore (by the run the snapshot came from).
-    offset: u64,
-    sampled: u64,
-    rng: ChaCha8Rng,
-    /// Prioritized sampling: (|δ| + ε)^α per slot, and the largest |δ| + ε seen, which new
-    /// transitions get so that each is sampled at least once soon.
-    priorities: Option<SumTree>,
-    max_priority: f64,
-}
-
-impl Memory {
-    pub fn new(settings: ReplaySettings, seed: u64) -> Self {
-        let reserve = settings.capacity.min(1 << 20);
-        Self {
-            items: Vec::with_capacity(reserve),
-            ids: Vec::with_capacity(reserve),
-            head: 0,
-            inserted: 0,
-            offset: 0,
-            sampled: 0,
-            rng: ChaCha8Rng::seed_from_u64(seed),
-            priorities: settings.prioritized.then(|| SumTree::new(settings.capacity.max(1))),
-            max_priority: 1.0,
-            settings,
-        }
-    }
-
-    /// Stored transitions.
-    pub fn len(&self) -> usize {
-        self.items.len()
-    }
-
-    /// Whether nothing is stored.
-    pub fn is_empty(&self) -> bool {
-        self.items.is_empty()
-    }
-
-    /// Transitions accepted so far (including those of the run a snapshot came from).
-    pub fn inserted(&self) -> u64 {
-        self.offset + self.inserted
-    }
-
-    /// Stores one transition, overwriting the oldest once full.
-    pub fn insert(&mut self, t: Transition, version: u64) {
-        let cap = self.settings.capacity.max(1);
-        if self.items.len() < cap {
-            self.items.push((t, version));
-            self.ids.push(self.inserted);
-        } else {
-            self.items[self.head] = (t, version);
-            self.ids[self.head] = self.inserted;
-        }
-        if let Some(tree) = &mut self.priorities {
-            tree.set(self.head, self.max_priority.powf(self.settings.priority_alpha));
-        }
-        self.head = (self.head + 1) % cap;
-        self.inserted += 1;
-    }
-
-    /// Whether the limiter lets `n` more samples through now.
-    pub fn may_sample(&self, n: u64) -> bool {
-        if self.items.len() < self.settings.min_size.max(1) {
-            return false;
-        }
-        let spi = self.settings.samples_per_insert;
-        if spi <= 0.0 {
-            return true;
-        }
-        let allowed =
-            spi * (self.inserted.saturating_sub(self.settings.min_size as u64)) as f64 + self.settings.error_buffer;
-        (self.sampled + n) as f64 <= allowed
-    }
-
-    /// `n` transitions drawn uniformly (or by priority), or an empty reply when the limiter
-    /// says wait.
-    pub fn sample(&mut self, n: u32) -> SampleReply {
-        let n = n.min(self.settings.max_batch);
-        let mut reply = SampleReply {
-            transitions: Vec::new(),
-            policy_versions: Vec::new(),
-            inserted_total: self.offset + self.inserted,
-            ids: Vec::new(),
-            weights: Vec::new(),
-        };
-        if n == 0 || !self.may_sample(n as u64) {
-            return reply;
-        }
-        reply.transitions.reserve(n as usize);
-        match &self.priorities {
-            None => {
-                for _ in 0..n {
-                    let (t, v) = &self.items[self.rng.random_range(0..self.items.len())];
-                    reply.transitions.push(t.clone());
-                    reply.policy_versions.push(*v);
-                }
-            }
-            Some(tree) => {
-                // Stratified: one draw from each of n equal slices of the priority mass.
-                let (total, len) = (tree.total(), self.items.len());
-                let slice = total / n as f64;
-                let mut largest = 0.0f64;
-                for k in 0..n {
-                    let slot = tree.find((k as f64 + self.rng.random::<f64>()) * slice).min(len - 1);
-                    let (t, v) = &self.items[slot];
-                    reply.transitions.push(t.clone());
-                    reply.policy_versions.push(*v);
-                    reply.ids.push(self.ids[slot]);
-                    let p = tree.get(slot) / total;
-                    let w = if p > 0.0 { (len as f64 * p).powf(-self.settings.priority_beta) } else { 0.0 };
-                    largest = largest.max(w);
-                    reply.weights.push(w as f32);
-                }
-                if largest > 0.0 {
-                    reply.weights.iter_mut().for_each(|w| *w = (*w as f64 / largest) as f32);
-                }
-            }
-        }
-        self.sampled += n as u64;
-        reply
-    }
-
-    /// New priorities from the learner; ids whose slot has been overwritten since are skipped.
-    pub fn update_priorities(&mut self, update: &PriorityUpdate) {
-        let Some(tree) = &mut self.priorities else { return };
-        let cap = self.settings.capacity.max(1) as u64;
-        for (id, delta) in update.ids.iter().zip(&update.priorities) {
-            let slot = (id % cap) as usize;
-            if self.ids.get(slot) == Some(id) {
-                let p = *delta as f64 + self.settings.priority_epsilon;
-                self.max_priority = self.max_priority.max(p);
-                tree.set(slot, p.powf(self.settings.priority_alpha));
-            }
-        }
-    }
-}
-
-/// The first bytes of a snapshot file, and its format version.
-const SNAPSHOT_MAGIC: [u8; 4] = *b"SSRP";
-const SNAPSHOT_FORMAT: u16 = 1;
-
-/// What a snapshot file holds: the stored transitions oldest first, with the counters.
-#[derive(Serialize, Deserialize)]
-struct Snapshot {
-    magic: [u8; 4],
-    format: u16,
-    inserted: u64,
-    sampled: u64,
-    items: Vec<(Transition, u64)>,
-}
-
-impl Memory {
-    /// Writes the memory to `path` atomically (a temporary file renamed over it).
-    pub fn save(&self, path: &std::path::Path) -> Result<()> {
-        let ordered: Vec<(Transition, u64)> = if self.items.len() < self.settings.capacity.max(1) {
-            self.items.clone()
-        } else {
-            self.items[self.head..].iter().chain(&self.items[..self.head]).cloned().collect()
-        };
-        let snapshot = Snapshot {
-            magic: SNAPSHOT_MAGIC,
-            format: SNAPSHOT_FORMAT,
-            inserted: self.offset + self.inserted,
-            sampled: self.sampled,
-            items: ordered,
-        };
-        let bytes = bincode::serde::encode_to_vec(&snapshot, bincode::config::standard())?;
-        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        }
-        let tmp = path.with_extension("tmp");
-        std::fs::write(&tmp, &bytes).with_context(|| format!("writing {}", tmp.display()))?;
-        std::fs::rename(&tmp, path).with_context(|| format!("renaming {} to {}", tmp.display(), path.display()))?;
-        Ok(())
-    }
-
-    /// A memory restored from a snapshot `save` wrote; every transition is checked first.
-    /// Priorities start afresh (every transition at the top priority).
-    pub fn load(settings: ReplaySettings, seed: u64, path: &std::path::Path) -> Result<Self> {
-        let shown = path.display();
-        let bytes = std::fs::read(path).with_context(|| format!("reading the replay snapshot {shown}"))?;
-        let (snapshot, used): (Snapshot, usize) =
-            bincode::serde::decode_from_slice(&bytes, bincode::config::standard().with_limit::<{ 1 << 32 }>())
-                .map_err(|e| anyhow::anyhow!("{shown} is not a replay snapshot: {e}"))?;
-        anyhow::ensure!(snapshot.magic == SNAPSHOT_MAGIC, "{shown} is not a replay snapshot (bad magic)");
-        anyhow::ensure!(
-            snapshot.format == SNAPSHOT_FORMAT,
-            "{shown} is snapshot format {}, this build reads {SNAPSHOT_FORMAT}",
-            snapshot.format
-        );
-        anyhow::ensure!(used == bytes.len(), "{shown} has {} trailing bytes", bytes.len() - used);
-        if let Some(k) = snapshot.items.iter().position(|(t, _)| !plausible(t)) {
-            anyhow::bail!("{shown}: transition {k} has non-finite numbers or too many pedestrians");
-        }
-        anyhow::ensure!(snapshot.inserted >= snapshot.items.len() as u64, "{shown}: counters disagree with the items");
-        let mut memory = Memory::new(settings, seed);
-        let keep = snapshot.items.len().saturating_sub(memory.settings.capacity.max(1));
-        let kept = (snapshot.items.len() - keep) as u64;
-        for (t, v) in snapshot.items.into_iter().skip(keep) {
-            memory.insert(t, v);
-        }
-        // Ids and the limiter restart with the restored items; the global step count goes on.
-        memory.offset = snapshot.inserted - kept;
-        Ok(memory)
-    }
-}
-
 /// What a streaming learner asked for and what it got.
 struct Demand {
     n: u32,
@@ -357,25 +143,17 @@ struct Demand {
     served: u64,
 }
 
-/// Whether every number of a transition is finite and its crowd fits the protocol's bounds.
-pub fn plausible(t: &Transition) -> bool {
-    let finite = |s: &proto::JointState| {
-        s.robot.iter().all(|x| x.is_finite())
-            && s.humans.len() <= 64
-            && s.humans.iter().flatten().all(|x| x.is_finite())
-    };
-    finite(&t.state) && finite(&t.next_state) && t.reward.is_finite() && t.dt.is_finite() && t.dt > 0.0
-}
-
 /// Runs the replay until `shutdown` fires.
 pub async fn run(
-    run: &str,
-    settings: ReplaySettings,
+    cfg: ReplayConfig,
     session: Session,
     metrics: ReplayMetrics,
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
+    let ReplayConfig { run, settings } = cfg;
+    let run = run.as_str();
     keys::check_name("run", run)?;
+    settings.validate().map_err(|m| anyhow::anyhow!("[cluster.replay]: {m}"))?;
     const SEED: u64 = 0x002e_91a7;
     let memory = match &settings.snapshot {
         Some(path) if path.exists() => {
@@ -560,124 +338,3 @@ async fn serve_streams(
         && memory.lock().is_ok_and(|m| m.may_sample(1))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use socialstar_proto::{JointState, PriorityUpdate};
-
-    fn t(r: f32) -> Transition {
-        let s = JointState { robot: [r; 6], humans: vec![] };
-        Transition {
-            state: s.clone(),
-            action: 0,
-            reward: r,
-            next_state: s,
-            terminated: false,
-            truncated: false,
-            dt: 0.25,
-        }
-    }
-
-    #[test]
-    fn ring_keeps_the_newest_and_the_limiter_holds_back() {
-        let settings = ReplaySettings {
-            capacity: 4,
-            min_size: 2,
-            samples_per_insert: 2.0,
-            error_buffer: 0.0,
-            max_batch: 16,
-            ..ReplaySettings::default()
-        };
-        let mut m = Memory::new(settings, 1);
-        m.insert(t(0.0), 0);
-        assert!(m.sample(1).transitions.is_empty(), "below min_size");
-        for k in 1..6 {
-            m.insert(t(k as f32), k);
-        }
-        assert_eq!(m.len(), 4);
-        assert!(m.items.iter().all(|(x, _)| x.reward >= 2.0), "the oldest were overwritten");
-        // 6 inserted, 2 of them before min_size: 2 × 4 = 8 samples allowed.
-        assert_eq!(m.sample(8).transitions.len(), 8);
-        let r = m.sample(1);
-        assert!(r.transitions.is_empty() && r.inserted_total == 6, "the limiter waits for new data");
-        m.insert(t(9.0), 9);
-        assert_eq!(m.sample(2).policy_versions.len(), 2);
-    }
-
-    #[test]
-    fn prioritized_sampling_follows_the_priorities_and_weights_correct_for_it() {
-        let settings = ReplaySettings {
-            capacity: 4,
-            min_size: 1,
-            prioritized: true,
-            priority_alpha: 1.0,
-            priority_beta: 1.0,
-            priority_epsilon: 0.0,
-            ..ReplaySettings::default()
-        };
-        let mut m = Memory::new(settings, 3);
-        for k in 0..4 {
-            m.insert(t(k as f32), 0);
-        }
-        // Ids 0..4; give id 3 nine times the priority of each other.
-        m.update_priorities(&PriorityUpdate { ids: vec![0, 1, 2, 3], priorities: vec![1.0, 1.0, 1.0, 9.0] });
-        let reply = m.sample(1200);
-        let heavy = reply.ids.iter().filter(|&&id| id == 3).count() as f64 / 1200.0;
-        assert!((heavy - 0.75).abs() < 0.03, "id 3 drawn {heavy:.3} of the time, expected 0.75");
-        // w ∝ (N·P)^−1: the heavy one 1/9 of the others, normalised so the largest is 1.
-        for (id, w) in reply.ids.iter().zip(&reply.weights) {
-            let expected = if *id == 3 { 1.0 / 9.0 } else { 1.0 };
-            assert!((w - expected).abs() < 1e-5, "id {id}: weight {w}, expected {expected}");
-        }
-        // New transitions enter at the largest priority seen; stale ids are ignored.
-        m.insert(t(9.0), 0); // id 4 overwrites id 0's slot
-        m.update_priorities(&PriorityUpdate { ids: vec![0], priorities: vec![1000.0] });
-        assert_eq!(m.priorities.as_ref().map(|p| p.get(0)), Some(9.0), "id 0 is gone: its update is skipped");
-    }
-
-    #[test]
-    fn uniform_replies_carry_no_ids_or_weights() {
-        let mut m = Memory::new(ReplaySettings { capacity: 8, min_size: 1, ..ReplaySettings::default() }, 1);
-        m.insert(t(1.0), 0);
-        let r = m.sample(4);
-        assert_eq!(r.transitions.len(), 4);
-        assert!(r.ids.is_empty() && r.weights.is_empty());
-    }
-
-    #[test]
-    fn snapshots_restore_the_newest_transitions_and_bad_files_are_refused() {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("replay.snapshot");
-        let settings = ReplaySettings { capacity: 4, min_size: 1, ..ReplaySettings::default() };
-        let mut m = Memory::new(settings.clone(), 1);
-        for k in 0..6 {
-            m.insert(t(k as f32), k);
-        }
-        m.save(&path).unwrap();
-        let back = Memory::load(settings.clone(), 1, &path).unwrap();
-        assert_eq!(back.len(), 4);
-        assert_eq!(back.inserted(), 6, "the global step count goes on");
-        let rewards: Vec<f32> = back.items.iter().map(|(t, _)| t.reward).collect();
-        assert_eq!(rewards, vec![2.0, 3.0, 4.0, 5.0], "oldest first, the newest kept");
-        // A smaller memory keeps the newest.
-        let small = Memory::load(ReplaySettings { capacity: 2, ..settings.clone() }, 1, &path).unwrap();
-        assert_eq!(small.items.iter().map(|(t, _)| t.reward).collect::<Vec<_>>(), vec![4.0, 5.0]);
-        assert_eq!(small.inserted(), 6);
-        // Garbage, a truncated file and a foreign file are refused with the file named; the file stays.
-        let original = std::fs::read(&path).unwrap();
-        for bad in [b"not a snapshot".to_vec(), original[..original.len() / 2].to_vec()] {
-            std::fs::write(&path, &bad).unwrap();
-            let e = Memory::load(settings.clone(), 1, &path).err().unwrap().to_string();
-            assert!(e.contains("replay.snapshot"), "{e}");
-            assert_eq!(std::fs::read(&path).unwrap(), bad, "a bad snapshot is left as it was");
-        }
-    }
-
-    #[test]
-    fn implausible_transitions_are_refused() {
-        let mut bad = t(1.0);
-        bad.state.robot[2] = f32::NAN;
-        assert!(!plausible(&bad));
-        assert!(plausible(&t(1.0)));
-    }
-}

@@ -1,5 +1,8 @@
-//! TOML config loading: defaults, then a file (or the embedded default text).
+//! TOML config loading: defaults, then a file (or the embedded default text); and the range
+//! checks of the services' `validate()`, whose messages name the key.
 
+use std::fmt::Display;
+use std::ops::RangeInclusive;
 use std::path::Path;
 
 use anyhow::{anyhow, Context as _};
@@ -32,6 +35,25 @@ pub fn load_toml<T: DeserializeOwned + Default>(
         return Ok(T::default());
     }
     toml::from_str(&text).map_err(|e| anyhow!("invalid config {name}: {e}"))
+}
+
+/// Checks one setting: `Err` names `key`, the range and the value. NaN is never in range.
+pub fn check_range<T: PartialOrd + Display>(key: &str, value: T, range: RangeInclusive<T>) -> Result<(), String> {
+    if range.contains(&value) {
+        Ok(())
+    } else {
+        Err(format!("`{key}` must be in {}..={}, got {value}", range.start(), range.end()))
+    }
+}
+
+/// Checks a period in seconds where 0 means off: otherwise finite and at least a millisecond,
+/// so that it never becomes a zero or unrepresentable `Duration` (which would panic a timer).
+pub fn check_period(key: &str, seconds: f64) -> Result<(), String> {
+    if seconds == 0.0 || (1e-3..=1e9).contains(&seconds) {
+        Ok(())
+    } else {
+        Err(format!("`{key}` must be 0 (off) or between 0.001 and 1e9 s, got {seconds}"))
+    }
 }
 
 #[cfg(test)]
@@ -68,6 +90,19 @@ mod tests {
     }
 
     const EMBEDDED: &str = "batch = 32\n";
+
+    #[test]
+    fn range_checks_name_the_key() {
+        assert_eq!(check_range("envs", 3usize, 1..=64), Ok(()));
+        assert_eq!(check_range("envs", 0usize, 1..=64), Err("`envs` must be in 1..=64, got 0".into()));
+        assert!(check_range("rate", f64::NAN, 0.0..=1.0).unwrap_err().contains("NaN"));
+        for ok in [0.0, 0.001, 60.0] {
+            assert_eq!(check_period("every_s", ok), Ok(()));
+        }
+        for bad in [f64::INFINITY, f64::NAN, -1.0, 1e-12, 1e10] {
+            assert!(check_period("every_s", bad).unwrap_err().starts_with("`every_s` must be 0 (off)"), "{bad}");
+        }
+    }
 
     #[test]
     fn embedded_default_then_struct_defaults() {

@@ -1,17 +1,16 @@
 //! The shared service runtime of socialstar: everything a service needs around its own logic.
 //!
-//! Every service (`router`, `replay`, `learner`, `worker`, `evaluator`) is a library with
-//! `async fn run(cfg, session, shutdown)` plus a thin `main` (STYLE.md habit 1). This crate is
-//! the glue that those `main`s and the in-process cluster (`socialstar train`) share:
+//! Every service (`router`, `replay`, `learner`, `worker`, `evaluator`) is a library function
+//! `async fn run(config, session, metrics, shutdown)` plus a thin `main` in the CLI. This crate
+//! is the glue that those `main`s and the in-process cluster (`socialstar train`) share:
 //!
-//! - [`ZenohArgs`] / [`ServiceArgs`] — the flags of SPEC §4 (`[--config FILE] [--run NAME]
-//!   [--id ID] [--connect EP]... [--listen EP]... [--metrics ADDR]`), one struct flattened into
-//!   every binary, as zenoh's own examples do with their `CommonArgs`.
+//! - [`ZenohArgs`] — the Zenoh flags (`[--connect EP]... [--listen EP]... [--mode M]`), one
+//!   struct flattened into every service's flags, as zenoh's own examples do with their
+//!   `CommonArgs` (the rest of the service flags, which name runs, live in the CLI).
 //! - [`zenoh_config`] / [`open_session`] — flags → validated [`zenoh::Config`] → session.
 //!   Multicast scouting is off whenever `--connect` is given.
-//! - [`service_id`] — `--id`, else the Zenoh session id, so identical workers never collide.
 //! - [`load_toml`] — defaults → TOML file (or the embedded default), errors that name the file
-//!   and the key.
+//!   and the key; [`check_range`] / [`check_period`] — the checks of the services' `validate()`.
 //! - [`init_tracing`] — `tracing` to stderr, filtered by `RUST_LOG` (default `info,zenoh=warn`).
 //! - [`serve_metrics`] / [`MetricsServer`] — Prometheus text on `GET /metrics`, `GET /healthz`.
 //! - [`count_liveliness`] — a gauge of live liveliness tokens (the router's `workers_alive`).
@@ -22,7 +21,6 @@
 //! `sim` and `agent` stay synchronous libraries. Key expressions are *not* built here: they come
 //! from `socialstar-proto`.
 
-mod args;
 mod config;
 mod liveliness;
 mod metrics;
@@ -31,8 +29,7 @@ mod priority;
 mod shutdown;
 mod telemetry;
 
-pub use args::{service_id, validate_name, NameError, ServiceArgs, DEFAULT_RUN, MAX_NAME_LEN};
-pub use config::load_toml;
+pub use config::{check_period, check_range, load_toml};
 pub use liveliness::count_liveliness;
 pub use metrics::{register, rejected_messages, serve_metrics, MetricsServer, REJECTED_MESSAGES};
 pub use net::{

@@ -28,7 +28,7 @@ use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{
     self as proto, keys, EpisodeSummary, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind,
 };
-use socialstar_runtime::ShutdownListener;
+use socialstar_runtime::{check_range, ShutdownListener};
 use socialstar_sim::env::{Env, EnvConfig, JointState, Outcome};
 use socialstar_sim::policy::baseline;
 use socialstar_sim::scenario::Scenario;
@@ -89,6 +89,16 @@ impl Default for WorkerSettings {
 }
 
 impl WorkerSettings {
+    /// Checks every key; messages name it.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_range("envs", self.envs, 1..=64)?;
+        check_range("publish_batch", self.publish_batch, 1..=4096)?;
+        if let Some(k) = self.steps_per_update {
+            check_range("steps_per_update", k, 0.0..=1e6)?;
+        }
+        check_range("sim_nice", self.sim_nice, 0..=19)
+    }
+
     /// The policy steps allowed per learner update: the setting, else the inverse of the agent's
     /// `updates_per_step` (unthrottled when that is 0).
     pub fn steps_per_update(&self, updates_per_step: f64) -> f64 {
@@ -223,9 +233,9 @@ pub async fn run(
     metrics: WorkerMetrics,
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
-    for name in [&cfg.run, &cfg.id] {
-        keys::check_name("name", name)?;
-    }
+    keys::check_name("run", &cfg.run)?;
+    keys::check_name("worker", &cfg.id)?;
+    cfg.settings.validate().map_err(|m| anyhow::anyhow!("[cluster.worker]: {m}"))?;
     let inbox = Arc::new(Inbox::default());
     let rejected = metrics.rejected.clone();
     let sink = inbox.clone();
@@ -335,7 +345,7 @@ fn simulate(
     let mut demonstrator = baseline("orca", cfg.env.orca, cfg.env.sfm).context("the ORCA demonstrator")?;
     let fixed = cfg.settings.scenario.as_deref().map(Scenario::load).transpose()?;
     let mut slots = Vec::new();
-    for k in 0..cfg.settings.envs.max(1) {
+    for k in 0..cfg.settings.envs {
         let mut scenario_rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
         let scenario = fixed.clone().unwrap_or_else(|| procedural::sample(&a.train.procedural, &mut scenario_rng));
         let mut env = Env::new(scenario, cfg.env)?;
@@ -360,7 +370,7 @@ fn simulate(
     let mut batch = TransitionBatch { worker: cfg.id.clone(), policy_version: 0, epsilon: 1.0, items: Vec::new() };
     let (mut js, mut js_next, mut buf) = (JointState::default(), JointState::default(), Vec::new());
     let mut finished = 0u64;
-    let mut next_episode = cfg.settings.envs.max(1) as u64;
+    let mut next_episode = cfg.settings.envs as u64;
     while !stop.load(Ordering::Relaxed) {
         for slot in slots.iter_mut() {
             if !slot.demonstrating {
@@ -445,7 +455,7 @@ fn simulate(
                 items.reverse();
                 batch.items.extend(items);
             }
-            if batch.items.len() >= cfg.settings.publish_batch.max(1) || (done && !batch.items.is_empty()) {
+            if batch.items.len() >= cfg.settings.publish_batch || (done && !batch.items.is_empty()) {
                 proto::encode_into(&batch, &mut buf);
                 publish_transitions(&buf)?;
                 metrics.transitions_published.inc_by(batch.items.len() as u64);
