@@ -1,30 +1,35 @@
-//! The wire protocol of the socialstar cluster (SPEC §6): the Zenoh key expressions, the
-//! messages, and the one codec for them. Every service that talks to another goes through this
-//! crate; architecture invariant: no other crate formats a key or frames a payload.
+//! The wire protocol of the socialstar cluster (documented in `docs/wire.md`): the Zenoh key
+//! expressions, the messages, and the one codec for them. Every service that talks to another
+//! goes through this crate; architecture invariant: no other crate formats a key or frames a
+//! payload.
 //!
 //! # Keys
 //!
 //! Built only by the functions of [`keys`], under the prefix `socialstar/<run>`:
 //!
 //! ```text
-//! socialstar/<run>/transitions/<worker>   TransitionBatch   (binary)  workers → learner
-//! socialstar/<run>/episodes/<worker>      EpisodeSummary    (binary)  workers → learner, monitors
-//! socialstar/<run>/weights/policy         Weights           (binary)  learner → workers, evaluator
-//! socialstar/<run>/weights/target         Weights           (binary)  learner → replicas
-//! socialstar/<run>/replay/sample          SampleRequest → SampleReply (binary queryable)
-//! socialstar/<run>/eval                   EvalRequest → EvalReply     (JSON queryable)
-//! socialstar/<run>/alive/<service>/<id>   liveliness tokens
+//! socialstar/<run>/transitions/<worker>     TransitionBatch   (binary)  worker → replay
+//! socialstar/<run>/episodes/<worker>        EpisodeSummary    (binary)  worker → `socialstar train`, monitors
+//! socialstar/<run>/weights/policy           Weights           (binary)  learner → workers, evaluator
+//! socialstar/<run>/weights/target           Weights           (binary)  learner → (no subscriber here)
+//! socialstar/<run>/weights/average          Weights           (binary)  learner → evaluator (Polyak average)
+//! socialstar/<run>/replay/sample            SampleRequest → SampleReply (binary queryable) learner → replay
+//! socialstar/<run>/replay/priorities        PriorityUpdate    (binary)  learner → replay
+//! socialstar/<run>/replay/demand            StreamDemand      (binary)  learner → replay
+//! socialstar/<run>/replay/stream/<learner>  SampleReply       (binary)  replay → that learner
+//! socialstar/<run>/eval                     EvalRequest → EvalReply     (JSON queryable) client → evaluator
+//! socialstar/<run>/alive/<service>/<id>     liveliness tokens
 //! ```
 //!
-//! `<run>`, `<worker>`, `<service>` and `<id>` are names checked by [`keys::check_name`]
-//! (1–64 bytes of `[A-Za-z0-9_.-]`), once, where they enter a service. [`keys::kind_of`] maps
-//! any received key to a bounded label for metrics.
+//! `<run>`, `<worker>`, `<learner>`, `<service>` and `<id>` are names checked by
+//! [`keys::check_name`] (1–64 bytes of `[A-Za-z0-9_.-]`, not `.` or `..`), once, where they enter
+//! a service. [`keys::kind_of`] maps any received key to a bounded label for metrics.
 //!
 //! # Payloads
 //!
 //! Binary messages ([`Message`]: [`TransitionBatch`], [`EpisodeSummary`], [`Weights`],
-//! [`SampleRequest`], [`SampleReply`]) travel as one frame made by [`encode`] /
-//! [`encode_into`] and read by [`decode`]:
+//! [`SampleRequest`], [`SampleReply`], [`PriorityUpdate`], [`StreamDemand`]) travel as one
+//! frame made by [`encode`] / [`encode_into`] and read by [`decode`]:
 //!
 //! ```text
 //! b"SSTR" | SCHEMA_VERSION: u16 LE | kind: u8 | bincode 2 (serde, standard config) payload
@@ -34,7 +39,7 @@
 //! label — a frame that is too short, has another magic, another version or another kind than
 //! asked for, whose payload does not parse, that has bytes after the payload, that is over
 //! [`MAX_PAYLOAD`], or (for [`Weights`]) whose CRC32 does not match the safetensors bytes. It
-//! never panics: a receiver drops and counts what it refuses (SPEC §6).
+//! never panics: a receiver drops and counts what it refuses (`docs/wire.md`).
 //!
 //! The eval queryable speaks JSON instead, so that any Zenoh client can ask:
 //! [`decode_eval_request`] parses an [`EvalRequest`] (unknown fields refused, 1 MiB at most),
