@@ -5,11 +5,10 @@
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::net::{SocketAddr, TcpStream};
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{metrics_addr, router_endpoint, wait_for, write_config, Procs};
+use common::{wait_for, write_config, Procs};
 use socialstar_proto::{keys, JointState, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind};
 
 const RUN: &str = "itest";
@@ -192,17 +191,7 @@ fn garbage_payloads() -> Vec<(String, Vec<Vec<u8>>)> {
 // ---------------------------------------------------------------------------------------------
 
 fn query(endpoint: &str, policy: &str) -> (bool, String, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_socialstar"))
-        .args(["query", "--connect", endpoint, "--run", RUN, "--timeout", "60", "eval"])
-        .args(["--scenario", "paper_s1", "--policy", policy, "--episodes", "1"])
-        .env("NO_COLOR", "1")
-        .output()
-        .expect("run socialstar query");
-    (
-        o.status.success(),
-        String::from_utf8_lossy(&o.stdout).into_owned(),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+    common::query(endpoint, RUN, "60", &[], policy)
 }
 
 #[test]
@@ -219,9 +208,10 @@ fn cluster_trains_answers_and_survives_garbage() {
     let mut cluster = Procs::default();
 
     // --- the router
-    let r = cluster.spawn("router", &["router", "--listen", "tcp/127.0.0.1:0", "--metrics", "127.0.0.1:0"]);
-    let router_metrics = cluster.wait_line(r, "metrics address", step_end(deadline), metrics_addr);
-    let endpoint = cluster.wait_line(r, "router endpoint", step_end(deadline), |l| router_endpoint(l, "tcp"));
+    let args = ["router", "--listen", "tcp/127.0.0.1:0", "--metrics", "127.0.0.1:0"].map(String::from);
+    let (_, router) = cluster.spawn_ready("router", &args, tmp.path(), step_end(deadline));
+    let router_metrics = router.metrics.expect("the router serves /metrics");
+    let endpoint = router.endpoint("tcp").expect("the router listens on loopback TCP");
     eprintln!("[cluster test] router at {endpoint}, metrics {router_metrics} ({:.1} s)", t0.elapsed().as_secs_f64());
 
     // --- the services
@@ -236,14 +226,9 @@ fn cluster_trains_answers_and_survives_garbage() {
     ];
     let mut addrs: BTreeMap<String, SocketAddr> = BTreeMap::new();
     addrs.insert("router".into(), router_metrics);
-    let mut idx = Vec::new();
     for (name, args) in &specs {
-        let args: Vec<&str> = args.iter().map(String::as_str).collect();
-        idx.push((name.to_string(), cluster.spawn(name, &args)));
-    }
-    for (name, i) in &idx {
-        let a = cluster.wait_line(*i, "metrics address", step_end(deadline), metrics_addr);
-        addrs.insert(name.clone(), a);
+        let (_, ready) = cluster.spawn_ready(name, args, tmp.path(), step_end(deadline));
+        addrs.insert(name.to_string(), ready.metrics.expect("--metrics was given"));
     }
     eprintln!("[cluster test] all services up ({:.1} s): {addrs:?}", t0.elapsed().as_secs_f64());
     let get = |name: &str| -> Option<Vec<Sample>> { scrape(addrs[name]).ok() };

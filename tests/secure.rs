@@ -21,7 +21,7 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{metrics_addr, router_endpoint, wait_for, write_config, Procs};
+use common::{wait_for, write_config, Procs};
 use socialstar_runtime::zenoh;
 use socialstar_runtime::ZenohArgs;
 use tokio::time::timeout;
@@ -184,9 +184,9 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
             .map(|a| a.to_string())
             .chain([zcfg("router")])
             .collect();
-    let r = procs.spawn("router", &router_args);
-    let router_metrics = procs.wait_line(r, "metrics address", Instant::now() + STEP, metrics_addr);
-    let endpoint = procs.wait_line(r, "TLS endpoint", Instant::now() + STEP, |l| router_endpoint(l, "tls"));
+    let (_, router) = procs.spawn_ready("router", &router_args, tmp.path(), Instant::now() + STEP);
+    let router_metrics = router.metrics.expect("the router serves /metrics");
+    let endpoint = router.endpoint("tls").expect("the router listens on loopback TLS");
     eprintln!("[secure test] router at {endpoint} ({:.1} s)", t0.elapsed().as_secs_f64());
 
     let service = |cmd: &str, name: &str, extra: &[&str]| -> Vec<String> {
@@ -204,9 +204,9 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
         ("worker", service("worker", "w1", &[])),
     ];
     let mut addrs: BTreeMap<&str, SocketAddr> = BTreeMap::new();
-    let idx: Vec<(&str, usize)> = specs.iter().map(|(name, args)| (*name, procs.spawn(name, args))).collect();
-    for (name, i) in idx {
-        addrs.insert(name, procs.wait_line(i, "metrics address", Instant::now() + STEP, metrics_addr));
+    for (name, args) in &specs {
+        let (_, ready) = procs.spawn_ready(name, args, tmp.path(), Instant::now() + STEP);
+        addrs.insert(name, ready.metrics.expect("--metrics was given"));
     }
     let get = |name: &str, metric: &str| scrape(addrs[name], metric);
 
@@ -223,27 +223,7 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
     });
     procs.assert_alive("1c");
     let query = |zenoh_config: &str, timeout_s: &str| {
-        let o = Command::new(env!("CARGO_BIN_EXE_socialstar"))
-            .args([
-                "query",
-                "--connect",
-                &endpoint,
-                "--run",
-                RUN,
-                "--timeout",
-                timeout_s,
-                "--zenoh-config",
-                zenoh_config,
-            ])
-            .args(["eval", "--scenario", "paper_s1", "--policy", "astar-follow", "--episodes", "1"])
-            .env("NO_COLOR", "1")
-            .output()
-            .expect("run socialstar query");
-        (
-            o.status.success(),
-            String::from_utf8_lossy(&o.stdout).into_owned(),
-            String::from_utf8_lossy(&o.stderr).into_owned(),
-        )
+        common::query(&endpoint, RUN, timeout_s, &["--zenoh-config", zenoh_config], "astar-follow")
     };
     let (ok, out, err) = query(&zcfg("operator"), "60");
     assert!(ok, "step 1d: the operator's query failed: {out} {err}");

@@ -119,7 +119,8 @@ pub fn run(service: Service) -> Result<()> {
             Service::Router(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = router::RouterMetrics::register(&registry)?;
-                let (session, _m) = process("router", &a.service).start(&router::router_zenoh(&a.service.zenoh)).await?;
+                let (session, _m) =
+                    process("router", &a.service).start(&router::router_zenoh(&a.service.zenoh)).await?;
                 router::run(cfg.router(&a.service.run), session, metrics, shutdown).await
             }
             Service::Replay(a) => {

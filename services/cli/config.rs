@@ -199,7 +199,8 @@ mod tests {
         // `[cluster.replay] capacity` is not a key: `agent.dqn.replay_capacity` is.
         let err = Config::parse("[cluster.replay]\ncapacity = 10\n", "c.toml").unwrap_err();
         assert!(format!("{err:#}").contains("capacity"), "{err:#}");
-        let cfg = Config::parse("[agent.dqn]\nreplay_capacity = 1234\n[agent.train]\nwarmup = 2000\n", "c.toml").unwrap();
+        let cfg =
+            Config::parse("[agent.dqn]\nreplay_capacity = 1234\n[agent.train]\nwarmup = 2000\n", "c.toml").unwrap();
         let replay = cfg.replay("r1");
         assert_eq!((replay.run.as_str(), replay.settings.capacity, replay.settings.min_size), ("r1", 1234, 2000));
         assert_eq!(cfg.learner("r1").git_commit, git_commit());

@@ -43,7 +43,12 @@ pub fn router_zenoh(args: &ZenohArgs) -> ZenohArgs {
 }
 
 /// Routes until `shutdown` fires, then closes the session.
-pub async fn run(cfg: RouterConfig, session: Session, metrics: RouterMetrics, shutdown: ShutdownListener) -> Result<()> {
+pub async fn run(
+    cfg: RouterConfig,
+    session: Session,
+    metrics: RouterMetrics,
+    shutdown: ShutdownListener,
+) -> Result<()> {
     socialstar_proto::keys::check_name("run", &cfg.run)?;
     let key = socialstar_proto::keys::alive_service(&cfg.run, "worker");
     let _workers = socialstar_runtime::count_liveliness(&session, key, metrics.workers_alive).await?;

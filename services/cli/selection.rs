@@ -12,6 +12,7 @@
 use crate::config::Config;
 use crate::policies::load_learned;
 use anyhow::{Context, Result};
+use socialstar_agent::checkpoint;
 use socialstar_agent::train::{Validation, ValidationSet};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -25,21 +26,10 @@ pub type Scores = BTreeMap<PathBuf, Validation>;
 /// How often the background thread looks for new kept checkpoints.
 const POLL: Duration = Duration::from_secs(2);
 
-/// The `.safetensors` files in `dir`, sorted (the learner names them by update count, zero-padded).
-/// A missing folder has none yet. The learner renames a kept checkpoint into place after its
-/// record, so every file listed here is whole.
+/// The kept checkpoints in `dir`, oldest first. The learner renames a kept checkpoint into
+/// place after its record, so every file listed here is whole.
 fn kept_checkpoints(dir: &Path) -> Result<Vec<PathBuf>> {
-    let entries = match std::fs::read_dir(dir) {
-        Ok(entries) => entries,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
-        Err(e) => return Err(e).with_context(|| format!("cannot read {}", dir.display())),
-    };
-    let mut paths: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "safetensors"))
-        .collect();
-    paths.sort();
-    Ok(paths)
+    checkpoint::kept_checkpoints(dir).with_context(|| format!("cannot read {}", dir.display()))
 }
 
 /// One checkpoint's score on `set`, its greedy policy built as its record says.
@@ -218,11 +208,11 @@ mod tests {
     /// The shipped model under `kept/` twice (weights and record), and a tiny validation set.
     fn setup() -> (tempfile::TempDir, PathBuf, Config) {
         let dir = tempfile::tempdir().unwrap();
-        let kept = dir.path().join("kept");
+        let kept = checkpoint::kept_dir(dir.path());
         std::fs::create_dir_all(&kept).unwrap();
         let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/models/social-astar.safetensors");
         for n in [1, 2] {
-            let to = kept.join(format!("updates-{n:09}.safetensors"));
+            let to = kept.join(checkpoint::kept_name(n));
             std::fs::copy(&model, &to).unwrap();
             std::fs::copy(model.with_extension("json"), to.with_extension("json")).unwrap();
         }
@@ -261,7 +251,7 @@ mod tests {
         // updates-3: untrained weights, given a perfect validation score it did not earn.
         let lucky = kept.join("updates-000000003.safetensors");
         let record = socialstar_agent::checkpoint::load_record(&kept.join("updates-000000001.safetensors")).unwrap();
-        let net = socialstar_agent::dqn::Network::new(&record.network, &candle_core::Device::Cpu, 7).unwrap();
+        let net = socialstar_agent::dqn::Network::new(&record.network, &socialstar_agent::Device::Cpu, 7).unwrap();
         socialstar_agent::checkpoint::save(&lucky, &net, &record).unwrap();
         let fake = |success_rate| Validation { success_rate, collision_rate: 0.0, mean_nav_time_s: 10.0, episodes: 6 };
         let known: Scores =

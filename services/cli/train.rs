@@ -84,7 +84,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
     };
     let policy = cfg.agent.network.layout.policy_name();
     let (chosen, validation) = if args.single_process {
-        let summary = train(&cfg.agent, &cfg.env, policy, out, crate::config::git_commit(), &mut on_episode).context("training")?;
+        let summary = train(&cfg.agent, &cfg.env, policy, out, crate::config::git_commit(), &mut on_episode)
+            .context("training")?;
         eprintln!(
             "trained {} episodes, {} steps, {} updates in {:.0} s",
             summary.episodes, summary.env_steps, summary.updates, summary.wall_time_s
@@ -96,7 +97,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         anyhow::ensure!((1..=256).contains(&workers), "--workers must be in 1..=256, got {workers}");
         // The cluster keeps checkpoints along the way (`cluster.learner.keep_every`): choose
         // among them on the validation set, as the single-process loop does.
-        let kept = out.join("checkpoints").join("kept");
+        let kept = checkpoint::kept_dir(&out.join("checkpoints"));
         let background = BackgroundValidation::start(kept.clone(), &cfg)?;
         let last = crate::train_cluster::run(&cfg, workers, out, &mut on_episode)?;
         bar.finish();
@@ -114,7 +115,7 @@ pub fn run(args: TrainArgs) -> Result<()> {
         None => record.evaluation.get("validation").cloned().unwrap_or(serde_json::Value::Null),
     };
     record.evaluation = serde_json::json!({ "circle_crossing": metrics, "validation": validation });
-    let (net, _) = checkpoint::load(&chosen, &candle_core::Device::Cpu)?;
+    let (net, _) = checkpoint::load(&chosen, &socialstar_agent::Device::Cpu)?;
     checkpoint::save(&out.join("model.safetensors"), &net, &record)?;
     println!(
         "circle_crossing ({} episodes): success {:.3}, collision {:.3}, timeout {:.3}\nmodel: {}",

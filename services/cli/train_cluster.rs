@@ -153,5 +153,5 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     let _ = watcher.close().await;
     stop_router.trigger();
     router.await.context("the router panicked")??;
-    Ok(checkpoint_dir.join("latest.safetensors"))
+    Ok(socialstar_agent::checkpoint::latest(&checkpoint_dir))
 }

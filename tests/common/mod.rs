@@ -1,16 +1,16 @@
 //! What the end-to-end tests share: the `socialstar` processes they start (stderr captured,
-//! killed on drop, their logs' tails printed when a test fails), waiting on log lines and
-//! conditions, and the test configuration (configs/default.toml with small overrides).
+//! killed on drop, their logs' tails printed when a test fails), what each reports in its
+//! `--ready-file`, waiting on conditions, eval queries, and the test configuration
+//! (configs/default.toml with small overrides).
 
 // Each test binary uses a different part of this module.
-#![allow(dead_code)]
+#![allow(dead_code, reason = "each test binary uses a different part of this module")]
 
 use std::ffi::OsStr;
 use std::io::{BufRead, BufReader};
 use std::net::SocketAddr;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
-use std::sync::mpsc::{channel, Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -36,7 +36,6 @@ struct Proc {
     name: String,
     child: Child,
     log: Arc<Mutex<Vec<String>>>,
-    lines: Receiver<String>,
 }
 
 /// The processes of one test. Kills every child on drop (also when the test panics), and then
@@ -78,38 +77,16 @@ impl Procs {
             .unwrap_or_else(|e| panic!("cannot start {name}: {e}"));
         let stderr = child.stderr.take().expect("piped stderr");
         let log = Arc::new(Mutex::new(Vec::new()));
-        let (tx, rx) = channel();
         let log2 = log.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines() {
                 let Ok(line) = line else { break };
                 let line = strip_ansi(&line);
-                log2.lock().unwrap_or_else(|e| e.into_inner()).push(line.clone());
-                let _ = tx.send(line);
+                log2.lock().unwrap_or_else(|e| e.into_inner()).push(line);
             }
         });
-        self.0.push(Proc { name: name.to_owned(), child, log, lines: rx });
+        self.0.push(Proc { name: name.to_owned(), child, log });
         self.0.len() - 1
-    }
-
-    /// Waits until `end` for a stderr line of process `i` from which `pick` extracts something.
-    pub fn wait_line<T>(&mut self, i: usize, what: &str, end: Instant, pick: impl Fn(&str) -> Option<T>) -> T {
-        let p = &mut self.0[i];
-        loop {
-            let left = end.saturating_duration_since(Instant::now());
-            assert!(!left.is_zero(), "step `{}: {what}` timed out", p.name);
-            match p.lines.recv_timeout(left.min(POLL)) {
-                Ok(line) => {
-                    if let Some(v) = pick(&line) {
-                        return v;
-                    }
-                }
-                Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => {
-                    panic!("step `{}: {what}`: stderr closed (exit status {:?})", p.name, p.child.try_wait())
-                }
-            }
-        }
     }
 
     /// Panics naming every process that is no longer running.
@@ -140,23 +117,63 @@ pub fn strip_ansi(s: &str) -> String {
     out
 }
 
-/// The address of a service's `serving Prometheus metrics on http://ADDR/metrics` line.
-pub fn metrics_addr(line: &str) -> Option<SocketAddr> {
-    const AT: &str = "serving Prometheus metrics on http://";
-    let rest = &line[line.find(AT)? + AT.len()..];
-    rest[..rest.find("/metrics")?].parse().ok()
+/// What a service wrote to its `--ready-file`: the addresses it bound.
+#[derive(Debug, Clone)]
+pub struct Ready {
+    /// Its Zenoh endpoints, with the ports it really got.
+    pub zenoh: Vec<String>,
+    /// Where it serves /metrics.
+    pub metrics: Option<SocketAddr>,
 }
 
-/// The router's loopback endpoint of `scheme` (`tcp`, `tls`) from its `router up` line.
-pub fn router_endpoint(line: &str, scheme: &str) -> Option<String> {
-    if !line.contains("router up") {
-        return None;
+impl Ready {
+    /// The loopback endpoint of `scheme` (`tcp`, `tls`).
+    pub fn endpoint(&self, scheme: &str) -> Option<String> {
+        let prefix = format!("{scheme}/127.0.0.1:");
+        self.zenoh.iter().find(|e| e.starts_with(&prefix)).cloned()
     }
-    let prefix = format!("{scheme}/127.0.0.1:");
-    let at = line.find(&prefix)? + prefix.len();
-    let port: String = line[at..].chars().take_while(char::is_ascii_digit).collect();
-    let port: u16 = port.parse().ok()?;
-    (port != 0).then(|| format!("{prefix}{port}"))
+}
+
+impl Procs {
+    /// Starts `socialstar ARGS… --ready-file DIR/NAME.ready.json` and waits until `end` for the
+    /// file, which the service writes once it has bound its ports.
+    pub fn spawn_ready(&mut self, name: &str, args: &[String], dir: &Path, end: Instant) -> (usize, Ready) {
+        let file = dir.join(format!("{name}.ready.json"));
+        let mut args = args.to_vec();
+        args.extend(["--ready-file".to_owned(), file.to_str().expect("a UTF-8 temp path").to_owned()]);
+        let i = self.spawn(name, &args);
+        loop {
+            if let Ok(text) = std::fs::read_to_string(&file) {
+                let v: serde_json::Value =
+                    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{name}'s ready file ({e}): {text}"));
+                let zenoh = v["zenoh"]
+                    .as_array()
+                    .map_or_else(Vec::new, |a| a.iter().filter_map(|e| e.as_str().map(str::to_owned)).collect());
+                let metrics = v["metrics"].as_str().map(|a| a.parse().expect("a socket address"));
+                return (i, Ready { zenoh, metrics });
+            }
+            self.assert_alive(&format!("{name}: ready file"));
+            assert!(Instant::now() < end, "{name} wrote no ready file in time");
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+}
+
+/// `socialstar query --connect ENDPOINT --run RUN --timeout T [EXTRA…] eval` for one episode of
+/// `policy` on paper_s1: (exit status ok, stdout, stderr).
+pub fn query(endpoint: &str, run: &str, timeout_s: &str, extra: &[&str], policy: &str) -> (bool, String, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_socialstar"))
+        .args(["query", "--connect", endpoint, "--run", run, "--timeout", timeout_s])
+        .args(extra)
+        .args(["eval", "--scenario", "paper_s1", "--policy", policy, "--episodes", "1"])
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("run socialstar query");
+    (
+        o.status.success(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
 }
 
 /// Polls `f` every [`POLL`] until it returns `Some`, up to `limit` (and `deadline`).

@@ -64,6 +64,42 @@ pub struct CheckpointRecord {
     pub evaluation: serde_json::Value,
 }
 
+/// A learner's checkpoint folder: its newest checkpoint, written every `checkpoint_every`
+/// updates and resumed from.
+pub fn latest(dir: &Path) -> PathBuf {
+    dir.join("latest.safetensors")
+}
+
+/// A learner's checkpoint folder: where it keeps a copy every `keep_every` updates, for
+/// validation-based selection.
+pub fn kept_dir(dir: &Path) -> PathBuf {
+    dir.join("kept")
+}
+
+/// The weights file of the copy kept after `updates` updates, in [`kept_dir`]. Zero-padded, so
+/// that names sort by age.
+pub fn kept_name(updates: u64) -> String {
+    format!("updates-{updates:09}.safetensors")
+}
+
+/// The kept checkpoints' weights files in `kept`, oldest first; a missing folder has none yet.
+pub fn kept_checkpoints(kept: &Path) -> std::io::Result<Vec<PathBuf>> {
+    let entries = match std::fs::read_dir(kept) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(e),
+    };
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
+            name.starts_with("updates-") && name.ends_with(".safetensors")
+        })
+        .collect();
+    paths.sort();
+    Ok(paths)
+}
+
 /// The record's path for a weights path: same stem, `.json`.
 pub fn record_path(weights: &Path) -> PathBuf {
     weights.with_extension("json")

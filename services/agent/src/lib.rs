@@ -6,6 +6,10 @@
 //! The same parts, with CrowdNav's state and reward and a costmap check, make the SARL*
 //! baseline ([`sarl_star`]).
 
+/// Where networks live. Re-exported so that the services name it without depending on candle,
+/// which stays behind this crate's API; everything here runs on the CPU.
+pub use candle_core::Device;
+
 pub mod actions;
 pub mod checkpoint;
 pub mod dqn;

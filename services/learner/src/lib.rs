@@ -337,8 +337,8 @@ fn train_loop(
 ) -> Result<()> {
     let a = &cfg.agent;
     let s = &cfg.settings;
-    let device = candle_core::Device::Cpu;
-    let latest = s.checkpoint_dir.join("latest.safetensors");
+    let device = socialstar_agent::Device::Cpu;
+    let latest = checkpoint::latest(&s.checkpoint_dir);
     let (save_net, resumed) = if latest.is_file() {
         let (net, record) =
             checkpoint::load(&latest, &device).with_context(|| format!("resuming from {}", latest.display()))?;
@@ -446,7 +446,7 @@ fn train_loop(
             }
         }
         if keep_now {
-            let kept = s.checkpoint_dir.join("kept");
+            let kept = checkpoint::kept_dir(&s.checkpoint_dir);
             keep(&latest, &kept, learner.updates())?;
             if s.keep_limit > 0 {
                 // Losing an old copy is no reason to stop training.
@@ -465,16 +465,7 @@ fn train_loop(
 /// Deletes the oldest kept checkpoints in `dir` until at most `limit` are left: the weights
 /// first, then the record (the reverse of [`keep`], so no reader finds weights without theirs).
 fn prune_kept(dir: &std::path::Path, limit: usize) -> Result<()> {
-    let mut kept: Vec<std::path::PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot read {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| {
-            let name = p.file_name().and_then(|n| n.to_str()).unwrap_or("");
-            name.starts_with("updates-") && name.ends_with(".safetensors")
-        })
-        .collect();
-    // The update count is zero-padded, so names sort by age.
-    kept.sort();
+    let kept = checkpoint::kept_checkpoints(dir).with_context(|| format!("cannot read {}", dir.display()))?;
     let excess = kept.len().saturating_sub(limit);
     for weights in &kept[..excess] {
         std::fs::remove_file(weights).with_context(|| format!("cannot delete {}", weights.display()))?;
@@ -486,10 +477,10 @@ fn prune_kept(dir: &std::path::Path, limit: usize) -> Result<()> {
     Ok(())
 }
 
-/// Copies the checkpoint `latest` (weights and record) to `dir/updates-N.safetensors`.
+/// Copies the checkpoint `latest` (weights and record) to `dir/`[`checkpoint::kept_name`].
 fn keep(latest: &std::path::Path, dir: &std::path::Path, updates: u64) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let to = dir.join(format!("updates-{updates:09}.safetensors"));
+    let to = dir.join(checkpoint::kept_name(updates));
     // The record first and the weights last, each through a rename: a reader that sees the
     // `.safetensors` file (`socialstar train` validates kept checkpoints as they appear) finds
     // both whole.

@@ -48,8 +48,12 @@ async fn train(sampling: Sampling, prioritized: bool) -> anyhow::Result<ReplayMe
     let (trigger, shutdown) = shutdown_channel();
     let replay_metrics = ReplayMetrics::register(&Registry::new())?;
     let settings = ReplaySettings { min_size: 128, prioritized, ..ReplaySettings::default() };
-    let replay =
-        tokio::spawn(socialstar_replay::run(ReplayConfig { run: RUN.into(), settings }, replay_session, replay_metrics.clone(), shutdown.clone()));
+    let replay = tokio::spawn(socialstar_replay::run(
+        ReplayConfig { run: RUN.into(), settings },
+        replay_session,
+        replay_metrics.clone(),
+        shutdown.clone(),
+    ));
 
     let dir = tempfile::tempdir()?;
     let mut agent = AgentConfig::default();

@@ -51,7 +51,12 @@ async fn measure(via_router: bool, seconds: f64) -> anyhow::Result<f64> {
     let metrics = ReplayMetrics::register(&registry)?;
     let (trigger, shutdown) = shutdown_channel();
     let settings = ReplaySettings { capacity: 200_000, ..ReplaySettings::default() };
-    let replay = tokio::spawn(socialstar_replay::run(ReplayConfig { run: "bench".into(), settings }, replay_session, metrics.clone(), shutdown));
+    let replay = tokio::spawn(socialstar_replay::run(
+        ReplayConfig { run: "bench".into(), settings },
+        replay_session,
+        metrics.clone(),
+        shutdown,
+    ));
     let producer = socialstar_runtime::open_session(&ZenohArgs {
         connect: vec![producer_connect],
         no_multicast_scouting: true,

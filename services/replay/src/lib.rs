@@ -337,4 +337,3 @@ async fn serve_streams(
     demands.lock().is_ok_and(|d| d.values().any(|d| d.served < d.wanted))
         && memory.lock().is_ok_and(|m| m.may_sample(1))
 }
-

@@ -167,7 +167,6 @@ pub fn plausible(t: &Transition) -> bool {
     finite(&t.state) && finite(&t.next_state) && t.reward.is_finite() && t.dt.is_finite() && t.dt > 0.0
 }
 
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;

@@ -13,28 +13,21 @@
 //! The simulation is synchronous and CPU-bound, so it runs on a blocking thread; the async side
 //! only owns the Zenoh declarations and waits for shutdown.
 
+mod simulate;
+
 use anyhow::{Context, Result};
 use prometheus::{Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Opts, Registry};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
+use simulate::simulate;
 use socialstar_agent::checkpoint;
 use socialstar_agent::dqn::Network;
 use socialstar_agent::fastnet::FastNet;
-use socialstar_agent::policy::ValuePolicy;
-use socialstar_agent::procedural;
-use socialstar_agent::replay::NStep;
 use socialstar_agent::train::AgentConfig;
-use socialstar_proto::{
-    self as proto, keys, EpisodeSummary, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind,
-};
+use socialstar_proto::{self as proto, keys, Transition, Weights, WeightsKind};
 use socialstar_runtime::{check_range, ShutdownListener};
-use socialstar_sim::env::{Env, EnvConfig, JointState, Outcome};
-use socialstar_sim::policy::baseline;
-use socialstar_sim::scenario::Scenario;
+use socialstar_sim::env::{EnvConfig, JointState};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
-use std::time::{Duration, Instant};
 use zenoh::{Session, Wait};
 
 /// The worker's own settings (`[cluster.worker]`).
@@ -58,8 +51,7 @@ pub struct WorkerSettings {
     /// from the first learner update this worker hears of, in the learner's global step count
     /// (so 1.0 is one step per update however many workers run; 0 = unthrottled). Default (unset):
     /// 1 / `agent.train.updates_per_step`, the single-process loop's ratio, so the two trainers
-    /// share one setting. Without it the workers outrun the learner (~10 steps per update on 2
-    /// cores), and a budget in environment steps buys few updates (BENCHMARKS.md).
+    /// share one setting. BENCHMARKS.md measures what running unthrottled costs.
     pub steps_per_update: Option<f64>,
     /// Niceness added to the simulation thread (Linux; 0 = none). On shared cores the
     /// network threads that deliver weights, and in `socialstar train` the learner and the
@@ -183,24 +175,6 @@ struct Inbox {
     arrived: Condvar,
 }
 
-/// One environment with its episode in progress.
-struct Slot {
-    env: Env,
-    scenario_rng: ChaCha8Rng,
-    fixed: bool,
-    episode: u64,
-    step: u32,
-    discounted: f64,
-    total: f64,
-    weight: f64,
-    /// Whether this episode is a demonstration.
-    demonstrating: bool,
-    /// Demonstrator mode: (J_t, r_t, Δt) of the episode so far.
-    demo: Vec<(JointState, f64, f32)>,
-    /// The episode's transitions made n-step (`agent.dqn.n_step`) before they are published.
-    n_step: NStep,
-}
-
 /// A demonstration transition: the Monte-Carlo return G_t as the reward of a terminal
 /// transition, so the learner's TD target is y = G_t · scale — imitation by regression on the
 /// demonstrator's returns, with the same update code.
@@ -241,7 +215,7 @@ pub async fn run(
     let sink = inbox.clone();
     // Weights are unpacked on Zenoh's thread, so the (lower-priority) simulation thread only
     // swaps them in before its next decision.
-    let scratch = Mutex::new(Network::new(&cfg.agent.network, &candle_core::Device::Cpu, 0)?);
+    let scratch = Mutex::new(Network::new(&cfg.agent.network, &socialstar_agent::Device::Cpu, 0)?);
     let _weights = session
         .declare_subscriber(keys::weights_policy(&cfg.run))
         .callback(move |sample| {
@@ -320,206 +294,6 @@ pub async fn run(
     }
     stop.store(true, Ordering::Relaxed);
     sim.await.context("the simulation thread panicked")?
-}
-
-type Sink<'a> = &'a mut dyn FnMut(&[u8]) -> Result<()>;
-
-/// The simulation loop of the blocking thread.
-fn simulate(
-    cfg: &WorkerConfig,
-    inbox: &Inbox,
-    stop: &AtomicBool,
-    metrics: &WorkerMetrics,
-    publish_transitions: Sink,
-    publish_episode: Sink,
-) -> Result<()> {
-    let a = &cfg.agent;
-    let n = cfg.env.observed_humans;
-    let seed = mix(cfg.seed, &cfg.id);
-    let device = candle_core::Device::Cpu;
-    let layout = a.network.layout;
-    let scratch = Network::new(&a.network, &device, seed)?;
-    let mut policy =
-        ValuePolicy::from_network(layout.policy_name(), &scratch, a.actions.clone(), n, a.dqn.reward_scale)?;
-    let demonstrates = |started: u64| cfg.settings.demonstrator || started < cfg.settings.demonstration_episodes;
-    let mut demonstrator = baseline("orca", cfg.env.orca, cfg.env.sfm).context("the ORCA demonstrator")?;
-    let fixed = cfg.settings.scenario.as_deref().map(Scenario::load).transpose()?;
-    let mut slots = Vec::new();
-    for k in 0..cfg.settings.envs {
-        let mut scenario_rng = ChaCha8Rng::seed_from_u64(seed ^ (k as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
-        let scenario = fixed.clone().unwrap_or_else(|| procedural::sample(&a.train.procedural, &mut scenario_rng));
-        let mut env = Env::new(scenario, cfg.env)?;
-        env.reset(seed.wrapping_add(k as u64))?;
-        slots.push(Slot {
-            env,
-            scenario_rng,
-            fixed: fixed.is_some(),
-            episode: 0,
-            step: 0,
-            discounted: 0.0,
-            total: 0.0,
-            weight: 1.0,
-            demonstrating: demonstrates(k as u64),
-            demo: Vec::new(),
-            n_step: NStep::new(a.dqn.n_step, cfg.env.gamma),
-        });
-    }
-    let (mut version, mut global_steps, mut learner_updates) = (0u64, 0u64, 0u64);
-    // (global steps, learner updates) when this worker first heard of a learner update.
-    let mut rl_origin: Option<(u64, u64)> = None;
-    let mut batch = TransitionBatch { worker: cfg.id.clone(), policy_version: 0, epsilon: 1.0, items: Vec::new() };
-    let (mut js, mut js_next, mut buf) = (JointState::default(), JointState::default(), Vec::new());
-    let mut finished = 0u64;
-    let mut next_episode = cfg.settings.envs as u64;
-    while !stop.load(Ordering::Relaxed) {
-        for slot in slots.iter_mut() {
-            if !slot.demonstrating {
-                // Imitation then TD: the first policy episode waits for the learner's regression.
-                if cfg.settings.demonstration_episodes > 0 {
-                    let need = cfg.settings.demonstration_updates;
-                    wait_for_learner(inbox, stop, &mut learner_updates, |u| u >= need);
-                }
-                // At most `steps_per_update` policy steps per learner update (counted from the
-                // first update this worker hears of), so the workers cannot spend the step
-                // budget unlearned. Not before: the learner starts only once the replay holds
-                // `min_size` transitions, which the workers must first deliver.
-                let ratio = cfg.settings.steps_per_update(a.train.updates_per_step);
-                if ratio > 0.0 && learner_updates > 0 {
-                    let (s0, u0) = *rl_origin.get_or_insert((global_steps, learner_updates));
-                    let taken = global_steps.saturating_sub(s0) as f64;
-                    let slack = a.train.warmup.max(1) as f64;
-                    wait_for_learner(inbox, stop, &mut learner_updates, |u| {
-                        taken <= slack + ratio * u.saturating_sub(u0) as f64
-                    });
-                }
-                if stop.load(Ordering::Relaxed) {
-                    break;
-                }
-            }
-            if let Some(w) = inbox.weights.lock().ok().and_then(|mut s| s.take()) {
-                policy.set_weights(&w.net);
-                version = w.header.version;
-                global_steps = w.header.env_steps;
-                learner_updates = learner_updates.max(w.header.learner_step);
-                metrics.weights_version.set(version as i64);
-                metrics.weights_latency_seconds.observe(w.header.age_seconds());
-            }
-            let epsilon = a.train.epsilon.at(global_steps);
-            if batch.items.is_empty() {
-                batch.policy_version = version;
-                batch.epsilon = epsilon as f32;
-            }
-            policy.epsilon = epsilon;
-            policy.safe_exploration = a.train.epsilon.safe;
-            let env = &mut slot.env;
-            layout.observe(env.observation(), env.world().kinematics, n, &mut js);
-            let started = Instant::now();
-            let (index, action) = if slot.demonstrating {
-                (0, demonstrator.act(env.observation(), env.world()))
-            } else {
-                policy.select(env.observation(), env.world())
-            };
-            metrics.decision_seconds.observe(started.elapsed().as_secs_f64());
-            let step = env.step(action);
-            metrics.env_steps.inc();
-            global_steps += 1;
-            let dt = env.world().dt as f32;
-            slot.discounted += slot.weight * step.reward;
-            slot.total += step.reward;
-            slot.weight *= env.world().step_discount();
-            if slot.demonstrating {
-                slot.demo.push((js.clone(), step.reward, dt));
-            } else {
-                layout.observe(env.observation(), env.world().kinematics, n, &mut js_next);
-                let transition = socialstar_agent::replay::transition(&js, index, &step, &js_next, dt as f64);
-                let episode = slot.episode;
-                slot.n_step.push(slot.step, transition, |step, transition| {
-                    batch.items.push(TransitionItem { episode, step, transition })
-                });
-            }
-            slot.step += 1;
-            let done = step.terminated || step.truncated;
-            if done && slot.demonstrating {
-                // Monte-Carlo returns, backwards through the episode.
-                let discount = env.world().step_discount();
-                let mut g = 0.0;
-                let mut items: Vec<TransitionItem> = Vec::with_capacity(slot.demo.len());
-                for (t, (state, r, dt)) in slot.demo.drain(..).enumerate().rev() {
-                    g = r + discount * g;
-                    items.push(TransitionItem {
-                        episode: slot.episode,
-                        step: t as u32,
-                        transition: demonstration(state, g, dt),
-                    });
-                }
-                items.reverse();
-                batch.items.extend(items);
-            }
-            if batch.items.len() >= cfg.settings.publish_batch || (done && !batch.items.is_empty()) {
-                proto::encode_into(&batch, &mut buf);
-                publish_transitions(&buf)?;
-                metrics.transitions_published.inc_by(batch.items.len() as u64);
-                batch.items.clear();
-            }
-            if done {
-                let outcome = env.outcome();
-                metrics.episodes.with_label_values(&[outcome_label(outcome)]).inc();
-                let summary = EpisodeSummary {
-                    worker: cfg.id.clone(),
-                    episode: slot.episode,
-                    outcome,
-                    discounted_return: slot.discounted,
-                    total_reward: slot.total,
-                    steps: slot.step,
-                    policy_version: version,
-                    scenario: env.scenario().spec.name.clone(),
-                    demonstration: slot.demonstrating,
-                };
-                proto::encode_into(&summary, &mut buf);
-                publish_episode(&buf)?;
-                finished += 1;
-                if cfg.settings.max_episodes > 0 && finished >= cfg.settings.max_episodes {
-                    return Ok(());
-                }
-                slot.episode = next_episode;
-                slot.demonstrating = demonstrates(next_episode);
-                next_episode += 1;
-                if !slot.fixed {
-                    *env = Env::new(procedural::sample(&a.train.procedural, &mut slot.scenario_rng), cfg.env)?;
-                }
-                env.reset(seed.wrapping_mul(31).wrapping_add(slot.episode))?;
-                socialstar_sim::policy::Policy::reset(&mut policy, seed.wrapping_add(slot.episode), env.world());
-                (slot.step, slot.discounted, slot.total, slot.weight) = (0, 0.0, 0.0, 1.0);
-            }
-        }
-    }
-    Ok(())
-}
-
-/// Blocks until `ready(learner updates)` or shutdown, reading the learner's update count from
-/// the newest weights in the inbox (without taking them). Timed, so that a shutdown is noticed
-/// while no weights arrive.
-fn wait_for_learner(inbox: &Inbox, stop: &AtomicBool, updates: &mut u64, ready: impl Fn(u64) -> bool) {
-    while !ready(*updates) && !stop.load(Ordering::Relaxed) {
-        let Ok(guard) = inbox.weights.lock() else { return };
-        if let Some(w) = guard.as_ref() {
-            *updates = (*updates).max(w.header.learner_step);
-            if ready(*updates) {
-                return;
-            }
-        }
-        let _ = inbox.arrived.wait_timeout(guard, Duration::from_millis(200));
-    }
-}
-
-/// The `outcome` label of an episode.
-pub fn outcome_label(o: Outcome) -> &'static str {
-    match o {
-        Outcome::Success => "success",
-        Outcome::Collision => "collision",
-        Outcome::Timeout => "timeout",
-        Outcome::Running => "running",
-    }
 }
 
 #[cfg(test)]
