@@ -234,6 +234,26 @@ fn rect(x0: f64, y0: f64, x1: f64, y1: f64) -> ObstacleSpec {
     ObstacleSpec::Polygon { points: vec![[x0, y0], [x1, y0], [x1, y1], [x0, y1]] }
 }
 
+/// A generated layout: the robot walks a route of about `length` m among `humans` (a
+/// social-force crowd) and `obstacles` on a map of `bounds`; `Family::draw` names it.
+fn layout(
+    robot: RobotSpec,
+    length: f64,
+    humans: Vec<HumanSpec>,
+    obstacles: Vec<ObstacleSpec>,
+    bounds: [[f64; 2]; 2],
+) -> ScenarioSpec {
+    ScenarioSpec {
+        name: String::new(),
+        time_step: 0.25,
+        time_limit: time_limit(length, robot.v_pref),
+        robot,
+        crowd: sfm_crowd(humans),
+        obstacles,
+        map: MapSpec { resolution: 0.1, bounds },
+    }
+}
+
 /// The time limit for a route of `length` m at `v_pref`: twice the free-walking time plus 10 s,
 /// at least 25 s.
 fn time_limit(length: f64, v_pref: f64) -> f64 {
@@ -346,15 +366,8 @@ fn corridor(rng: &mut ChaCha8Rng, wide: bool, flow: Flow) -> ScenarioSpec {
         }
     }
     let wall_y = w / 2.0 + 0.1;
-    ScenarioSpec {
-        name: String::new(),
-        time_step: 0.25,
-        time_limit: time_limit(12.0, v_pref),
-        robot: robot(start, goal, v_pref),
-        crowd: sfm_crowd(humans),
-        obstacles: vec![wall([-half_len, wall_y], [half_len, wall_y]), wall([-half_len, -wall_y], [half_len, -wall_y])],
-        map: MapSpec { resolution: 0.1, bounds: [[-half_len, -wall_y - 0.3], [half_len, wall_y + 0.3]] },
-    }
+    let walls = vec![wall([-half_len, wall_y], [half_len, wall_y]), wall([-half_len, -wall_y], [half_len, -wall_y])];
+    layout(robot(start, goal, v_pref), 12.0, humans, walls, [[-half_len, -wall_y - 0.3], [half_len, wall_y + 0.3]])
 }
 
 /// A wall across a room at x = 0 with one door; the robot crosses from x < 0 to x > 0.
@@ -388,18 +401,8 @@ fn door(rng: &mut ChaCha8Rng, wide: bool) -> ScenarioSpec {
             humans.push(walker(p, g, v));
         }
     }
-    ScenarioSpec {
-        name: String::new(),
-        time_step: 0.25,
-        time_limit: time_limit(10.0, v_pref),
-        robot: robot(start, goal, v_pref),
-        crowd: sfm_crowd(humans),
-        obstacles: vec![
-            wall([0.0, -half], [0.0, centre - width / 2.0]),
-            wall([0.0, centre + width / 2.0], [0.0, half]),
-        ],
-        map: MapSpec { resolution: 0.1, bounds: [[-half, -half], [half, half]] },
-    }
+    let walls = vec![wall([0.0, -half], [0.0, centre - width / 2.0]), wall([0.0, centre + width / 2.0], [0.0, half])];
+    layout(robot(start, goal, v_pref), 10.0, humans, walls, [[-half, -half], [half, half]])
 }
 
 /// An L-shaped corridor of width w: a leg along x (y in ±w/2, x up to w/2) and a leg along y
@@ -436,20 +439,9 @@ fn corner(rng: &mut ChaCha8Rng, wide: bool) -> ScenarioSpec {
             humans.push(walker(p, g, v));
         }
     }
-    ScenarioSpec {
-        name: String::new(),
-        time_step: 0.25,
-        time_limit: time_limit(12.0, v_pref),
-        robot: robot(start, goal, v_pref),
-        crowd: sfm_crowd(humans),
-        obstacles: vec![
-            // Below the x leg, right of the y leg, and the inside of the turn.
-            rect(lo, lo, hi, -h),
-            rect(h, -h, hi, hi),
-            rect(lo, h, -h, hi),
-        ],
-        map: MapSpec { resolution: 0.1, bounds: [[lo, lo], [hi, hi]] },
-    }
+    // Below the x leg, right of the y leg, and the inside of the turn.
+    let walls = vec![rect(lo, lo, hi, -h), rect(h, -h, hi, hi), rect(lo, h, -h, hi)];
+    layout(robot(start, goal, v_pref), 12.0, humans, walls, [[lo, lo], [hi, hi]])
 }
 
 /// An open room: the robot walks ~10 m past standing groups (one near the straight path, one
@@ -506,15 +498,7 @@ fn groups(rng: &mut ChaCha8Rng, wide: bool) -> ScenarioSpec {
         let clear = |q: [f64; 2]| (h.start[0] - q[0]).hypot(h.start[1] - q[1]) > 1.0;
         clear(start) && clear(goal)
     });
-    ScenarioSpec {
-        name: String::new(),
-        time_step: 0.25,
-        time_limit: time_limit(len, v_pref),
-        robot: robot(start, goal, v_pref),
-        crowd: sfm_crowd(humans),
-        obstacles: Vec::new(),
-        map: MapSpec { resolution: 0.1, bounds: [[-7.0, -7.0], [7.0, 7.0]] },
-    }
+    layout(robot(start, goal, v_pref), len, humans, Vec::new(), [[-7.0, -7.0], [7.0, 7.0]])
 }
 
 /// A shipped paper scenario with every pedestrian's start (and route, which moves with it)

@@ -487,6 +487,23 @@ impl Scenario {
     }
 }
 
+/// A scenario file for tests with the keys every scenario needs, `robot` holding more `[robot]`
+/// keys and `tables` more tables (before `[map]`), so that a test spells out only what it is about.
+#[cfg(test)]
+pub(crate) fn scenario_text(
+    name: &str,
+    time_limit: f64,
+    [start, goal]: [[f64; 2]; 2],
+    robot: &str,
+    tables: &str,
+    bounds: [[f64; 2]; 2],
+) -> String {
+    format!(
+        "name = \"{name}\"\ntime_limit = {time_limit:?}\n[robot]\nstart = {start:?}\ngoal = {goal:?}\n{robot}{tables}\
+         [map]\nbounds = {bounds:?}\n"
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -530,16 +547,8 @@ mod tests {
 
     #[test]
     fn optional_keys_default_and_empty_worlds_are_allowed() {
-        let text = r#"
-name = "empty"
-time_limit = 10.0
-[robot]
-start = [0.0, 0.0]
-goal = [1.0, 0.0]
-[map]
-bounds = [[-2.0, -2.0], [2.0, 2.0]]
-"#;
-        let s = Scenario::from_toml(text, "empty.toml", ScenarioLimits::default()).unwrap();
+        let text = scenario_text("empty", 10.0, [[0.0, 0.0], [1.0, 0.0]], "", "", [[-2.0, -2.0], [2.0, 2.0]]);
+        let s = Scenario::from_toml(&text, "empty.toml", ScenarioLimits::default()).unwrap();
         assert_eq!(s.spec.time_step, 0.25);
         assert_eq!(s.spec.robot.radius, 0.3);
         assert_eq!(s.spec.robot.kinematics, Kinematics::Unicycle);

@@ -4,6 +4,14 @@
 //! Outcomes and rewards use the true state; only the pedestrians the robot observes carry noise.
 //! Each episode seed feeds separate streams (scenario, crowd, noise, exploration), so two policies
 //! on the same seed meet the same crowd while the robot stays invisible to it.
+//!
+//! The reward lives in `reward` and the observation in `observation`, both re-exported here.
+
+mod observation;
+mod reward;
+
+pub use observation::{theta_to, Frame, HumanObs, JointState, Observation};
+pub use reward::{Outcome, RewardConfig, RewardVariant, StepEvents};
 
 use crate::crowd::{orca::OrcaParams, sfm::SfmParams, Agent, Behavior, Crowd, Human};
 use crate::geometry::{closest_approach, wrap_angle, Vec2};
@@ -13,9 +21,8 @@ use crate::robot::{Action, Motion, Robot};
 use crate::scenario::{Kinematics, Scenario, ScenarioError};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
-use std::f64::consts::{FRAC_PI_3, FRAC_PI_4};
+use std::f64::consts::FRAC_PI_4;
 use std::sync::Arc;
 
 /// The independent random streams of an episode.
@@ -36,134 +43,6 @@ pub fn stream_rng(seed: u64, stream: Stream) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     rng.set_stream(stream as u64);
     rng
-}
-
-/// Which reward function [`RewardConfig::evaluate`] computes. Both share the first three
-/// branches (collision, goal, timeout, in that order) so that an episode's outcome never depends
-/// on the variant; they differ in what a running step pays.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RewardVariant {
-    /// Eq. 9: discomfort `discomfort_scale · (d_min − d_c)`, else the progress term.
-    #[default]
-    Paper,
-    /// CrowdNav's (`crowd_sim.py`), which SARL* trains with: discomfort
-    /// `discomfort_scale · (d_min − d_c) · Δt` (a rate per second), else 0 — no progress or
-    /// path-length term. [`RewardConfig::crowdnav`] gives its constants.
-    Crowdnav,
-}
-
-/// The constants of the reward (Eq. 9). Defaults are the paper's where it gives them.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct RewardConfig {
-    /// The reward function (default: the paper's Eq. 9).
-    pub variant: RewardVariant,
-    /// Reward for a collision with a pedestrian or an obstacle (paper: −400).
-    pub collision: f64,
-    /// Reward for reaching the goal (paper: +1500).
-    pub goal: f64,
-    /// Reward when the time limit passes (paper: −1500).
-    pub timeout: f64,
-    /// d_c: closer than this to a pedestrian (edge to edge, m) is discomfort (0.5).
-    pub discomfort_distance: f64,
-    /// The discomfort penalty is `discomfort_scale · (d_min − d_c)` (paper: 200).
-    pub discomfort_scale: f64,
-    /// g_off in robot radii: the goal counts as reached when d_g < this · r (paper: 2).
-    pub goal_offset_radii: f64,
-    /// Field of view of the progress term (rad; paper: π/3, or π/6).
-    pub fov: f64,
-    /// α of the progress term (not in the paper).
-    pub alpha: f64,
-    /// T of the progress term (s): a constant, not each scenario's limit, so the scale does
-    /// not change between scenarios.
-    pub progress_time: f64,
-}
-
-impl Default for RewardConfig {
-    fn default() -> Self {
-        Self {
-            variant: RewardVariant::Paper,
-            collision: -400.0,
-            goal: 1500.0,
-            timeout: -1500.0,
-            discomfort_distance: 0.5,
-            discomfort_scale: 200.0,
-            goal_offset_radii: 2.0,
-            fov: FRAC_PI_3,
-            alpha: 1.0,
-            progress_time: 25.0,
-        }
-    }
-}
-
-/// How an episode stands after a step.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Outcome {
-    Running,
-    Success,
-    Collision,
-    Timeout,
-}
-
-/// What the reward of one step depends on; the environment and the agent's lookahead fill it
-/// in the same way, so they agree on every branch.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepEvents {
-    /// Smallest edge-to-edge distance to a pedestrian during the step (∞ with none).
-    pub d_min: f64,
-    /// Whether the robot touched a static obstacle during the step.
-    pub hit_obstacle: bool,
-    /// d_g after the step.
-    pub d_g: f64,
-    /// Time after the step (s).
-    pub time: f64,
-    /// θ_{g^l} at the pose after the step.
-    pub theta_gl: f64,
-    /// The action's linear speed over v_pref.
-    pub speed_ratio: f64,
-}
-
-impl RewardConfig {
-    /// CrowdNav's reward (`env.config`): +1 goal, −0.25 collision, 0 timeout, and
-    /// 0.5 · (d_min − 0.2) · Δt closer than 0.2 m. The goal radius stays ours (2r), so success
-    /// means the same thing for every policy evaluated.
-    pub fn crowdnav() -> Self {
-        Self {
-            variant: RewardVariant::Crowdnav,
-            collision: -0.25,
-            goal: 1.0,
-            timeout: 0.0,
-            discomfort_distance: 0.2,
-            discomfort_scale: 0.5,
-            alpha: 0.0,
-            ..Self::default()
-        }
-    }
-
-    /// The reward of one step, first matching branch: collision, goal, timeout, discomfort,
-    /// then the variant's running reward (Eq. 9's progress term, or CrowdNav's 0).
-    pub fn evaluate(&self, e: &StepEvents, radius: f64, dt: f64, time_limit: f64) -> (f64, Outcome) {
-        if e.d_min < 0.0 || e.hit_obstacle {
-            (self.collision, Outcome::Collision)
-        } else if e.d_g < self.goal_offset_radii * radius {
-            (self.goal, Outcome::Success)
-        } else if e.time >= time_limit - 1e-9 {
-            (self.timeout, Outcome::Timeout)
-        } else if e.d_min < self.discomfort_distance {
-            let penalty = self.discomfort_scale * (e.d_min - self.discomfort_distance);
-            match self.variant {
-                RewardVariant::Paper => (penalty, Outcome::Running),
-                RewardVariant::Crowdnav => (penalty * dt, Outcome::Running),
-            }
-        } else if self.variant == RewardVariant::Crowdnav {
-            (0.0, Outcome::Running)
-        } else {
-            let progress = self.alpha * (self.fov - e.theta_gl.abs()) * self.progress_time * dt * e.speed_ratio;
-            (progress, Outcome::Running)
-        }
-    }
 }
 
 /// Everything about the environment that is not drawn from the scenario file.
@@ -194,132 +73,6 @@ impl Default for EnvConfig {
             sfm: SfmParams::default(),
             orca: OrcaParams::default(),
         }
-    }
-}
-
-/// One pedestrian as the robot observes it (world frame, with noise).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HumanObs {
-    pub pos: Vec2,
-    pub vel: Vec2,
-    pub radius: f64,
-}
-
-/// What the robot knows at a decision: its own state exactly, the pedestrians with noise, and
-/// its plan (d_g and the local goal).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Observation {
-    pub pos: Vec2,
-    pub vel: Vec2,
-    pub heading: f64,
-    pub radius: f64,
-    pub v_pref: f64,
-    pub goal: Vec2,
-    pub local_goal: Vec2,
-    /// A* path length to the goal (m).
-    pub d_g: f64,
-    /// Heading minus the direction to the local goal, in (−π, π].
-    pub theta_gl: f64,
-    /// Time since the episode began (s).
-    pub time: f64,
-    /// Every pedestrian, in the crowd's order.
-    pub humans: Vec<HumanObs>,
-}
-
-/// The robot-centred joint state J_t (Eq. 1–2) as the value network reads it.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-pub struct JointState {
-    /// [d_g, θ_{g^l}, v_x, v_y, r, v_pref], frame: origin at the robot, x toward g^l.
-    pub robot: [f32; 6],
-    /// [p_x, p_y, v_x, v_y, r_k + r] of the nearest pedestrians (nearest first, at most n);
-    /// missing ones are padding, masked out by the network.
-    pub humans: Vec<[f32; 5]>,
-}
-
-/// The frame of J_t: origin at `origin`, x-axis at angle `axis`.
-#[derive(Debug, Clone, Copy)]
-pub struct Frame {
-    origin: Vec2,
-    cos: f64,
-    sin: f64,
-}
-
-impl Frame {
-    /// The robot frame for a robot at `pos` whose x-axis points to `local_goal` (its heading
-    /// when the local goal is on top of it).
-    pub fn toward(pos: Vec2, local_goal: Vec2, heading: f64) -> (Self, f64) {
-        let d = local_goal - pos;
-        let axis = if d.norm_squared() > 1e-12 { d.y.atan2(d.x) } else { heading };
-        (Self { origin: pos, cos: axis.cos(), sin: axis.sin() }, axis)
-    }
-
-    /// A world vector in the frame (rotation only).
-    #[inline]
-    pub fn rotate(&self, v: Vec2) -> Vec2 {
-        Vec2::new(self.cos * v.x + self.sin * v.y, -self.sin * v.x + self.cos * v.y)
-    }
-
-    /// A world point in the frame.
-    #[inline]
-    pub fn point(&self, p: Vec2) -> Vec2 {
-        self.rotate(p - self.origin)
-    }
-}
-
-impl Observation {
-    /// Sets the robot's part: its state, and its plan from `world` (goal, d_g, θ to
-    /// `local_goal`) at `time`. The pedestrians are left as they are.
-    pub fn set_robot(&mut self, robot: &Robot, local_goal: Vec2, world: &World, time: f64) {
-        self.pos = robot.pos;
-        self.vel = robot.vel;
-        self.heading = robot.heading;
-        self.radius = robot.radius;
-        self.v_pref = robot.v_pref;
-        self.goal = world.field.goal();
-        self.local_goal = local_goal;
-        self.d_g = world.field.distance(robot.pos);
-        self.theta_gl = theta_to(robot.pos, robot.heading, local_goal);
-        self.time = time;
-    }
-
-    /// Fills `out` with J_t keeping the `n` nearest pedestrians.
-    pub fn joint_state(&self, n: usize, out: &mut JointState) {
-        let (frame, _) = Frame::toward(self.pos, self.local_goal, self.heading);
-        let v = frame.rotate(self.vel);
-        out.robot =
-            [self.d_g as f32, self.theta_gl as f32, v.x as f32, v.y as f32, self.radius as f32, self.v_pref as f32];
-        out.humans.clear();
-        for (i, h) in self.nearest_humans(n) {
-            let _ = i;
-            let p = frame.point(h.pos);
-            let hv = frame.rotate(h.vel);
-            out.humans.push([p.x as f32, p.y as f32, hv.x as f32, hv.y as f32, (h.radius + self.radius) as f32]);
-        }
-    }
-
-    /// The `n` pedestrians nearest to the robot (edge distance), nearest first.
-    pub fn nearest_humans(&self, n: usize) -> impl Iterator<Item = (usize, &HumanObs)> {
-        let mut order: [(f64, usize); 64] = [(f64::INFINITY, usize::MAX); 64];
-        let keep = n.min(64);
-        let mut len = 0;
-        for (i, h) in self.humans.iter().enumerate() {
-            let d = (h.pos - self.pos).norm() - h.radius;
-            if len < keep {
-                order[len] = (d, i);
-                len += 1;
-            } else if keep > 0 && d < order[keep - 1].0 {
-                order[keep - 1] = (d, i);
-            } else {
-                continue;
-            }
-            // Insertion sort of the last entry: n is small.
-            let mut j = len - 1;
-            while j > 0 && order[j].0 < order[j - 1].0 {
-                order.swap(j, j - 1);
-                j -= 1;
-            }
-        }
-        order.into_iter().take(len).map(|(_, i)| (i, &self.humans[i]))
     }
 }
 
@@ -575,19 +328,8 @@ impl Env {
 
     /// Refreshes the observation for the current true state and local goal.
     fn observe(&mut self, local_goal: Vec2) {
-        let o = &mut self.observation;
-        o.set_robot(&self.robot, local_goal, &self.world, self.time);
-        o.humans.clear();
-        let noise = (self.noise_std > 0.0).then(|| Normal::new(0.0, self.noise_std).ok()).flatten();
-        for h in self.crowd.humans() {
-            let mut obs = HumanObs { pos: h.agent.pos, vel: h.agent.vel, radius: h.agent.radius };
-            if let Some(n) = &noise {
-                let mut s = || n.sample(&mut self.noise);
-                obs.pos += Vec2::new(s(), s());
-                obs.vel += Vec2::new(s(), s());
-            }
-            o.humans.push(obs);
-        }
+        self.observation.set_robot(&self.robot, local_goal, &self.world, self.time);
+        self.observation.set_humans(self.crowd.humans(), self.noise_std, &mut self.noise);
     }
 
     /// Applies `action` for one decision step. Stepping a finished episode changes nothing and
@@ -723,95 +465,31 @@ impl Env {
     }
 }
 
-/// θ_{g^l}: `heading` minus the direction from `pos` to `local_goal`, wrapped to (−π, π].
-#[inline]
-pub fn theta_to(pos: Vec2, heading: f64, local_goal: Vec2) -> f64 {
-    let d = local_goal - pos;
-    if d.norm_squared() < 1e-12 {
-        return 0.0;
-    }
-    wrap_angle(heading - d.y.atan2(d.x))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::scenario::ScenarioLimits;
-
-    fn events() -> StepEvents {
-        StepEvents { d_min: 2.0, hit_obstacle: false, d_g: 5.0, time: 1.0, theta_gl: 0.0, speed_ratio: 1.0 }
-    }
-
-    #[test]
-    fn every_reward_branch_in_order() {
-        let cfg = RewardConfig::default();
-        let (r, dt, limit) = (0.3, 0.25, 25.0);
-        let eval = |e: StepEvents| cfg.evaluate(&e, r, dt, limit);
-        // 1. Collision beats everything, pedestrian or obstacle.
-        assert_eq!(eval(StepEvents { d_min: -0.01, d_g: 0.1, time: 30.0, ..events() }), (-400.0, Outcome::Collision));
-        assert_eq!(eval(StepEvents { hit_obstacle: true, ..events() }), (-400.0, Outcome::Collision));
-        // 2. Goal: d_g < 2r, even at the time limit.
-        assert_eq!(eval(StepEvents { d_g: 0.59, time: 25.0, ..events() }), (1500.0, Outcome::Success));
-        assert_eq!(eval(StepEvents { d_g: 0.61, ..events() }).1, Outcome::Running);
-        // 3. Timeout.
-        assert_eq!(eval(StepEvents { time: 25.0, d_min: 0.1, ..events() }), (-1500.0, Outcome::Timeout));
-        // 4. Discomfort: 200 (d_min − 0.5).
-        let (rw, o) = eval(StepEvents { d_min: 0.2, ..events() });
-        assert!((rw - 200.0 * (0.2 - 0.5)).abs() < 1e-12 && o == Outcome::Running);
-        // 5. Progress: α (FOV − |θ|) T Δt v*.
-        let (rw, _) = eval(StepEvents { theta_gl: -0.5, speed_ratio: 0.5, ..events() });
-        let expected = 1.0 * (std::f64::consts::FRAC_PI_3 - 0.5) * 25.0 * 0.25 * 0.5;
-        assert!((rw - expected).abs() < 1e-12);
-        // Facing away from the local goal costs.
-        assert!(eval(StepEvents { theta_gl: 2.0, ..events() }).0 < 0.0);
-    }
-
-    #[test]
-    fn crowdnav_reward_branches() {
-        let cfg = RewardConfig::crowdnav();
-        let (r, dt, limit) = (0.3, 0.25, 25.0);
-        let eval = |e: StepEvents| cfg.evaluate(&e, r, dt, limit);
-        assert_eq!(eval(StepEvents { d_min: -0.01, ..events() }), (-0.25, Outcome::Collision));
-        assert_eq!(eval(StepEvents { hit_obstacle: true, ..events() }), (-0.25, Outcome::Collision));
-        assert_eq!(eval(StepEvents { d_g: 0.59, ..events() }), (1.0, Outcome::Success));
-        assert_eq!(eval(StepEvents { time: 25.0, d_min: 0.1, ..events() }), (0.0, Outcome::Timeout));
-        // Closer than 0.2 m: (d_min − 0.2) · 0.5 · Δt.
-        let (rw, o) = eval(StepEvents { d_min: 0.05, ..events() });
-        assert!((rw - (0.05 - 0.2) * 0.5 * 0.25).abs() < 1e-12 && o == Outcome::Running, "{rw}");
-        // Otherwise 0, whatever the heading and speed: no progress term.
-        assert_eq!(eval(StepEvents { d_min: 0.3, theta_gl: 2.0, ..events() }), (0.0, Outcome::Running));
-        assert_eq!(eval(StepEvents { speed_ratio: 1.0, ..events() }), (0.0, Outcome::Running));
-        // A config file that names only the variant keeps the paper's constants.
-        let named: RewardConfig = serde_json::from_str(r#"{"variant": "crowdnav"}"#).unwrap();
-        assert_eq!(named.variant, RewardVariant::Crowdnav);
-        assert_eq!(named.goal, 1500.0);
-    }
+    use crate::scenario::{scenario_text, ScenarioLimits};
 
     fn scenario(text: &str) -> Scenario {
         Scenario::from_toml(text, "test.toml", ScenarioLimits::default()).unwrap()
     }
 
-    const FAST_ROBOT: &str = r#"
-name = "pass_through"
-time_limit = 10.0
-[robot]
-start = [0.0, 0.0]
-goal = [8.0, 0.0]
-v_pref = 10.0
-kinematics = "holonomic"
-[[crowd.humans]]
-start = [1.2, 0.0]
-behavior = "static"
-[map]
-bounds = [[-2.0, -3.0], [10.0, 3.0]]
-"#;
+    /// The first step of a holonomic robot at 10 m/s (2.5 m a step) toward a goal 8 m ahead, with
+    /// `tables` in its way, and the environment after it.
+    fn fast_robot_step(tables: &str) -> (Env, StepResult) {
+        let robot = "v_pref = 10.0\nkinematics = \"holonomic\"\n";
+        let bounds = [[-2.0, -3.0], [10.0, 3.0]];
+        let text = scenario_text("pass_through", 10.0, [[0.0, 0.0], [8.0, 0.0]], robot, tables, bounds);
+        let mut env = Env::new(scenario(&text), EnvConfig::default()).unwrap();
+        env.reset(0).unwrap();
+        let step = env.step(Action::Xy { vx: 10.0, vy: 0.0 });
+        (env, step)
+    }
 
     #[test]
     fn a_fast_robot_passing_through_a_person_within_one_step_collides() {
-        let mut env = Env::new(scenario(FAST_ROBOT), EnvConfig::default()).unwrap();
-        env.reset(0).unwrap();
         // 2.5 m in one step: from 1.2 m in front of the person to 1.3 m past them.
-        let step = env.step(Action::Xy { vx: 10.0, vy: 0.0 });
+        let (env, step) = fast_robot_step("[[crowd.humans]]\nstart = [1.2, 0.0]\nbehavior = \"static\"\n");
         let end_gap = (env.robot().pos - env.humans()[0].agent.pos).norm() - 0.6;
         assert!(end_gap > 0.5, "the end positions alone show no contact ({end_gap})");
         assert_eq!(step.info.outcome, Outcome::Collision);
@@ -821,35 +499,18 @@ bounds = [[-2.0, -3.0], [10.0, 3.0]]
 
     #[test]
     fn a_fast_robot_passing_through_a_wall_within_one_step_collides() {
-        let text = FAST_ROBOT.replace(
-            "[[crowd.humans]]\nstart = [1.2, 0.0]\nbehavior = \"static\"\n",
-            "[[obstacles]]\nkind = \"segment\"\nfrom = [1.2, -1.0]\nto = [1.2, 1.0]\nthickness = 0.05\n",
-        );
-        let mut env = Env::new(scenario(&text), EnvConfig::default()).unwrap();
-        env.reset(0).unwrap();
-        let step = env.step(Action::Xy { vx: 10.0, vy: 0.0 });
+        let wall = "[[obstacles]]\nkind = \"segment\"\nfrom = [1.2, -1.0]\nto = [1.2, 1.0]\nthickness = 0.05\n";
+        let (_, step) = fast_robot_step(wall);
         assert!(step.info.hit_obstacle);
         assert_eq!(step.info.outcome, Outcome::Collision);
     }
 
     #[test]
     fn a_fast_pedestrian_crossing_the_robot_within_one_step_collides() {
-        let text = r#"
-name = "crossing"
-time_limit = 10.0
-[robot]
-start = [0.0, 0.0]
-goal = [0.0, 5.0]
-[crowd]
-model = "orca"
-[[crowd.humans]]
-start = [-1.3, 0.0]
-goal = [6.0, 0.0]
-v_pref = 12.0
-[map]
-bounds = [[-3.0, -3.0], [8.0, 6.0]]
-"#;
-        let mut env = Env::new(scenario(text), EnvConfig::default()).unwrap();
+        let crowd =
+            "[crowd]\nmodel = \"orca\"\n[[crowd.humans]]\nstart = [-1.3, 0.0]\ngoal = [6.0, 0.0]\nv_pref = 12.0\n";
+        let text = scenario_text("crossing", 10.0, [[0.0, 0.0], [0.0, 5.0]], "", crowd, [[-3.0, -3.0], [8.0, 6.0]]);
+        let mut env = Env::new(scenario(&text), EnvConfig::default()).unwrap();
         env.reset(0).unwrap();
         let step = env.step(Action::STOP);
         let end_gap = (env.robot().pos - env.humans()[0].agent.pos).norm() - 0.6;
@@ -859,17 +520,9 @@ bounds = [[-3.0, -3.0], [8.0, 6.0]]
 
     #[test]
     fn reaching_the_goal_and_timing_out_end_the_episode() {
-        let text = r#"
-name = "empty"
-time_limit = 2.0
-[robot]
-start = [0.0, 0.0]
-goal = [1.0, 0.0]
-kinematics = "holonomic"
-[map]
-bounds = [[-2.0, -2.0], [3.0, 2.0]]
-"#;
-        let mut env = Env::new(scenario(text), EnvConfig::default()).unwrap();
+        let robot = "kinematics = \"holonomic\"\n";
+        let text = scenario_text("empty", 2.0, [[0.0, 0.0], [1.0, 0.0]], robot, "", [[-2.0, -2.0], [3.0, 2.0]]);
+        let mut env = Env::new(scenario(&text), EnvConfig::default()).unwrap();
         let obs = env.reset(0).unwrap();
         assert!((obs.d_g - 1.0).abs() < 1e-9);
         assert!(obs.humans.is_empty());
@@ -891,36 +544,5 @@ bounds = [[-2.0, -2.0], [3.0, 2.0]]
         let last = last.unwrap();
         assert_eq!(last.info.outcome, Outcome::Timeout);
         assert!(last.truncated && !last.terminated && last.reward == -1500.0);
-    }
-
-    #[test]
-    fn joint_state_is_in_the_local_goal_frame_and_keeps_the_nearest() {
-        let mut obs = Observation {
-            pos: Vec2::new(1.0, 1.0),
-            vel: Vec2::new(0.0, 0.5),
-            heading: std::f64::consts::FRAC_PI_2,
-            radius: 0.3,
-            v_pref: 1.0,
-            goal: Vec2::new(1.0, 9.0),
-            local_goal: Vec2::new(1.0, 3.5),
-            d_g: 8.0,
-            theta_gl: 0.0,
-            time: 0.0,
-            humans: Vec::new(),
-        };
-        for k in 0..10 {
-            obs.humans.push(HumanObs { pos: Vec2::new(1.0 + k as f64, 1.0), vel: Vec2::new(-1.0, 0.0), radius: 0.3 });
-        }
-        let mut js = JointState::default();
-        obs.joint_state(7, &mut js);
-        assert_eq!(js.humans.len(), 7);
-        // x toward the local goal (world +y): the robot's velocity is all along x.
-        assert!((js.robot[2] - 0.5).abs() < 1e-6 && js.robot[3].abs() < 1e-6);
-        // Nearest first: the one at +1 m world x is at −1 m local y.
-        let h = js.humans[1];
-        assert!(h[0].abs() < 1e-6 && (h[1] + 1.0).abs() < 1e-6, "{h:?}");
-        assert!(h[2].abs() < 1e-6 && (h[3] - 1.0).abs() < 1e-6, "{h:?}");
-        assert!((h[4] - 0.6).abs() < 1e-6);
-        assert!(js.humans.windows(2).all(|w| w[0][0].hypot(w[0][1]) <= w[1][0].hypot(w[1][1])));
     }
 }
