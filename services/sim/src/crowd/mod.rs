@@ -351,6 +351,26 @@ impl Crowd {
     }
 }
 
+/// What the crowd models' tests share, so that ORCA and the social force meet the same shapes.
+#[cfg(test)]
+mod fixtures {
+    use super::Agent;
+    use crate::geometry::Vec2;
+    use crate::obstacles::Polygon;
+
+    /// CrowdNav's pedestrian at rest at (x, y): radius 0.3 m, preferring 1 m/s.
+    pub(super) fn agent(x: f64, y: f64) -> Agent {
+        Agent { pos: Vec2::new(x, y), vel: Vec2::zeros(), radius: 0.3, v_pref: 1.0 }
+    }
+
+    /// A chevron whose vertex at (0, −2.2) is not convex, where the models' obstacle handling
+    /// takes its rarer branches.
+    pub(super) fn chevron() -> Polygon {
+        let points = [(-1.0, -3.0), (1.0, -3.0), (1.0, -1.5), (0.0, -2.2), (-1.0, -1.5)];
+        Polygon::new(points.iter().map(|&(x, y)| Vec2::new(x, y)).collect()).unwrap()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::orca::{Orca, OrcaParams, OrcaReplan};

@@ -21,10 +21,19 @@
 //! guarantee fails (see [`OrcaReplan`]). Others that are avoided but do not move here (the
 //! robot) are still treated as RVO2 treats every neighbour, i.e. as if they took their half of
 //! the avoidance.
+//!
+//! The linear programs are in `linear`, the neighbour search in `neighbours` and the obstacle
+//! edges and their lines in `obstacles`; the agents' lines and the planning stay here.
+
+mod linear;
+mod neighbours;
+mod obstacles;
 
 use crate::crowd::Agent;
 use crate::geometry::{cross, Vec2};
 use crate::obstacles::ObstacleSet;
+use linear::{lp2, lp3, push_line, Line};
+use neighbours::KeptOrder;
 use serde::{Deserialize, Serialize};
 
 /// RVO2's tolerance for parallel lines and already-covered obstacle edges.
@@ -98,22 +107,6 @@ pub struct PlanInfo {
     pub uses_dt: bool,
 }
 
-/// A directed line; the permitted half-plane is on its left.
-#[derive(Debug, Clone, Copy)]
-struct Line {
-    point: Vec2,
-    dir: Vec2,
-}
-
-/// An agent's candidate neighbours (indices `0..total` but `skip`) in their order by distance
-/// at its last plan.
-#[derive(Debug, Clone, Default)]
-struct KeptOrder {
-    total: usize,
-    skip: Option<usize>,
-    order: Vec<u32>,
-}
-
 /// An obstacle vertex as RVO2 keeps it: the edge from it to `next` is one obstacle segment.
 #[derive(Debug, Clone, Copy)]
 struct Vertex {
@@ -143,7 +136,7 @@ pub struct Orca {
     // Scratch, cleared and reused so that planning allocates nothing once warm.
     lines: Vec<Line>,
     proj_lines: Vec<Line>,
-    /// The other agents as [`neighbour_key`]s, sorted: the neighbours are its head.
+    /// The other agents as [`neighbours::neighbour_key`]s, sorted: the neighbours are its head.
     cand: Vec<u128>,
     /// Per planned agent, its candidates' order by distance at its last plan.
     orders: Vec<KeptOrder>,
@@ -162,29 +155,8 @@ fn left_of(a: Vec2, b: Vec2, c: Vec2) -> f64 {
 }
 
 #[inline]
-fn dist_sq_point_segment(a: Vec2, b: Vec2, c: Vec2) -> f64 {
-    let ab = b - a;
-    let r = (c - a).dot(&ab) / ab.norm_squared();
-    if r < 0.0 {
-        (c - a).norm_squared()
-    } else if r > 1.0 {
-        (c - b).norm_squared()
-    } else {
-        (c - (a + ab * r)).norm_squared()
-    }
-}
-
-#[inline]
 fn perp(v: Vec2) -> Vec2 {
     Vec2::new(-v.y, v.x)
-}
-
-/// Keeps only finite constraints: a NaN line would silently corrupt every later comparison.
-#[inline]
-fn push_line(lines: &mut Vec<Line>, line: Line) {
-    if line.point.iter().all(|x| x.is_finite()) && line.dir.iter().all(|x| x.is_finite()) {
-        lines.push(line);
-    }
 }
 
 /// Directions of the two tangents from the agent to a disc of radius `r` at `rel`
@@ -200,45 +172,7 @@ fn legs(rel: Vec2, dist_sq: f64, r: f64) -> (Vec2, Vec2) {
 impl Orca {
     /// ORCA among the polygons of `obstacles`, whose vertices become RVO2 obstacle vertices.
     pub fn new(params: OrcaParams, obstacles: &ObstacleSet) -> Self {
-        let mut vertices: Vec<Vertex> = Vec::new();
-        let mut polys = Vec::new();
-        let mut pts: Vec<Vec2> = Vec::new();
-        for poly in obstacles.polygons() {
-            // Repeated vertices would make zero-length edges with no direction.
-            pts.clear();
-            for &p in poly.points() {
-                if !(p.x.is_finite() && p.y.is_finite()) {
-                    continue;
-                }
-                if pts.last().is_some_and(|q| (p - q).norm_squared() <= 1e-20) {
-                    continue;
-                }
-                pts.push(p);
-            }
-            while pts.len() >= 2 && (pts[0] - pts[pts.len() - 1]).norm_squared() <= 1e-20 {
-                pts.pop();
-            }
-            let n = pts.len();
-            if n < 2 {
-                continue;
-            }
-            let first = vertices.len();
-            let (mut min, mut max) = (pts[0], pts[0]);
-            for i in 0..n {
-                let (prev, next) = ((i + n - 1) % n, (i + 1) % n);
-                min = min.inf(&pts[i]);
-                max = max.sup(&pts[i]);
-                vertices.push(Vertex {
-                    point: pts[i],
-                    unit_dir: (pts[next] - pts[i]).normalize(),
-                    next: first + next,
-                    prev: first + prev,
-                    // Polygons are counter-clockwise, so a convex vertex turns left.
-                    convex: n == 2 || left_of(pts[prev], pts[i], pts[next]) >= 0.0,
-                });
-            }
-            polys.push(PolyRange { first, end: first + n, min, max });
-        }
+        let (vertices, polys) = obstacles::vertices(obstacles);
         let k = params.max_neighbors.min(64);
         Self {
             params,
@@ -332,26 +266,7 @@ impl Orca {
         let radius = me.radius + margin;
 
         // Obstacle edges in range whose outer side faces the agent, nearest first.
-        self.obst_nb.clear();
-        let range = p.time_horizon_obst * max_speed + radius;
-        let range_sq = range * range;
-        for poly in &self.polys {
-            let dx = (poly.min.x - pos.x).max(0.0).max(pos.x - poly.max.x);
-            let dy = (poly.min.y - pos.y).max(0.0).max(pos.y - poly.max.y);
-            if dx * dx + dy * dy >= range_sq {
-                continue;
-            }
-            for (k, v1) in self.vertices[poly.first..poly.end].iter().enumerate() {
-                let v2 = &self.vertices[v1.next];
-                if left_of(v1.point, v2.point, pos) >= 0.0 {
-                    continue;
-                }
-                let d = dist_sq_point_segment(v1.point, v2.point, pos);
-                if d < range_sq {
-                    insert_sorted(&mut self.obst_nb, (d, poly.first + k), usize::MAX);
-                }
-            }
-        }
+        self.obstacle_neighbours(pos, p.time_horizon_obst * max_speed + radius);
 
         let neighbours = self.nearest(pos, skip, slot);
 
@@ -416,328 +331,18 @@ impl Orca {
         }
         result
     }
-
-    /// RVO2's `computeNeighbors` among `self.positions` (with index `skip` left out): the
-    /// `max_neighbors` nearest within `neighbor_dist` of `pos`, nearest first and ties in index
-    /// order, put at the head of `self.cand`; returns how many. That is the list RVO2's insertion
-    /// builds (once full, only a strictly nearer agent enters), i.e. the head of the stable sort
-    /// by distance. Distances change little from one plan to the next, so the candidates are
-    /// sorted starting from the agent's order of its last plan (kept in `slot`): an insertion
-    /// sort of a nearly sorted list makes about one comparison per candidate, where inserting
-    /// them in index order shifts half the list for most (BENCHMARKS.md). The order only makes
-    /// the sort faster; the result is the same without it.
-    fn nearest(&mut self, pos: Vec2, skip: Option<usize>, slot: Option<usize>) -> usize {
-        let total = self.positions.len();
-        let kept = slot.and_then(|k| self.orders.get_mut(k)).map(std::mem::take).unwrap_or_default();
-        let mut order = kept.order;
-        // Every candidate index but `skip`, in the last plan's order if it had the same ones.
-        if (kept.total, kept.skip) != (total, skip) {
-            order.clear();
-            order.extend((0..total).filter(|&j| skip != Some(j)).map(|j| j as u32));
-        }
-        let cand = &mut self.cand;
-        cand.clear();
-        cand.extend(order.iter().map(|&j| neighbour_key((self.positions[j as usize] - pos).norm_squared(), j)));
-        insertion_sort(cand);
-        order.clear();
-        order.extend(cand.iter().map(|&key| key as u32));
-        if let Some(kept) = slot.and_then(|k| self.orders.get_mut(k)) {
-            *kept = KeptOrder { total, skip, order };
-        }
-        let range_sq = self.params.neighbor_dist * self.params.neighbor_dist;
-        // `<` is also false for NaN.
-        cand.iter().take(self.params.max_neighbors).take_while(|&&key| key_distance_sq(key) < range_sq).count()
-    }
-
-    /// RVO2's obstacle ORCA lines for the obstacle neighbours in `self.obst_nb`.
-    fn obstacle_lines(&mut self, pos: Vec2, vel: Vec2, radius: f64) {
-        let inv_th = 1.0 / self.params.time_horizon_obst;
-        let radius_sq = radius * radius;
-        let verts = &self.vertices;
-        let lines = &mut self.lines;
-        'edges: for &(_, i1) in &self.obst_nb {
-            let mut j1 = i1;
-            let mut j2 = verts[i1].next;
-            let (o1, o2) = (&verts[j1], &verts[j2]);
-            let rel1 = o1.point - pos;
-            let rel2 = o2.point - pos;
-
-            // An edge whose velocity obstacle lies behind lines already built adds nothing.
-            for l in lines.iter() {
-                if cross(rel1 * inv_th - l.point, l.dir) - inv_th * radius >= -EPS
-                    && cross(rel2 * inv_th - l.point, l.dir) - inv_th * radius >= -EPS
-                {
-                    continue 'edges;
-                }
-            }
-
-            let dist_sq1 = rel1.norm_squared();
-            let dist_sq2 = rel2.norm_squared();
-            let edge = o2.point - o1.point;
-            let s = (-rel1).dot(&edge) / edge.norm_squared();
-            let dist_sq_line = (-rel1 - edge * s).norm_squared();
-            let zero = Vec2::zeros();
-
-            if s < 0.0 && dist_sq1 <= radius_sq {
-                // Touching the left vertex; a non-convex one is covered by its edges.
-                if o1.convex {
-                    push_line(lines, Line { point: zero, dir: perp(rel1).normalize() });
-                }
-                continue;
-            } else if s > 1.0 && dist_sq2 <= radius_sq {
-                // Touching the right vertex; the next edge handles it unless it faces us.
-                if o2.convex && cross(rel2, o2.unit_dir) >= 0.0 {
-                    push_line(lines, Line { point: zero, dir: perp(rel2).normalize() });
-                }
-                continue;
-            } else if (0.0..1.0).contains(&s) && dist_sq_line <= radius_sq {
-                // Touching the edge itself.
-                push_line(lines, Line { point: zero, dir: -o1.unit_dir });
-                continue;
-            }
-
-            // Not touching: the velocity obstacle is bounded by two legs and a cut-off. Seen
-            // obliquely, both legs come from one vertex.
-            let (mut left_leg, mut right_leg);
-            if s < 0.0 && dist_sq_line <= radius_sq {
-                if !o1.convex {
-                    continue;
-                }
-                j2 = j1;
-                (left_leg, right_leg) = legs(rel1, dist_sq1, radius);
-            } else if s > 1.0 && dist_sq_line <= radius_sq {
-                if !o2.convex {
-                    continue;
-                }
-                j1 = j2;
-                (left_leg, right_leg) = legs(rel2, dist_sq2, radius);
-            } else {
-                // At a non-convex vertex the leg continues the neighbouring edge's cut-off.
-                left_leg = if o1.convex { legs(rel1, dist_sq1, radius).0 } else { -o1.unit_dir };
-                right_leg = if o2.convex { legs(rel2, dist_sq2, radius).1 } else { o1.unit_dir };
-            }
-            let same = j1 == j2;
-            let (o1, o2) = (&verts[j1], &verts[j2]);
-
-            // A leg that would point into the neighbouring edge is replaced by that edge; if the
-            // velocity projects onto such a "foreign" leg, the neighbour edge's lines suffice.
-            let left_neighbour = &verts[o1.prev];
-            let mut left_foreign = false;
-            let mut right_foreign = false;
-            if o1.convex && cross(left_leg, -left_neighbour.unit_dir) >= 0.0 {
-                left_leg = -left_neighbour.unit_dir;
-                left_foreign = true;
-            }
-            if o2.convex && cross(right_leg, o2.unit_dir) <= 0.0 {
-                right_leg = o2.unit_dir;
-                right_foreign = true;
-            }
-
-            let left_cut = (o1.point - pos) * inv_th;
-            let right_cut = (o2.point - pos) * inv_th;
-            let cut_vec = right_cut - left_cut;
-            let t = if same { 0.5 } else { (vel - left_cut).dot(&cut_vec) / cut_vec.norm_squared() };
-            let t_left = (vel - left_cut).dot(&left_leg);
-            let t_right = (vel - right_cut).dot(&right_leg);
-            let r_th = radius * inv_th;
-
-            if (t < 0.0 && t_left < 0.0) || (same && t_left < 0.0 && t_right < 0.0) {
-                // Nearest boundary point is on the left cut-off disc.
-                let unit_w = (vel - left_cut).normalize();
-                let dir = Vec2::new(unit_w.y, -unit_w.x);
-                push_line(lines, Line { point: left_cut + unit_w * r_th, dir });
-                continue;
-            } else if t > 1.0 && t_right < 0.0 {
-                let unit_w = (vel - right_cut).normalize();
-                let dir = Vec2::new(unit_w.y, -unit_w.x);
-                push_line(lines, Line { point: right_cut + unit_w * r_th, dir });
-                continue;
-            }
-
-            // Otherwise the nearest of the cut-off segment and the two legs.
-            let inf = f64::INFINITY;
-            let d_cut =
-                if same || !(0.0..=1.0).contains(&t) { inf } else { (vel - (left_cut + cut_vec * t)).norm_squared() };
-            let d_left = if t_left < 0.0 { inf } else { (vel - (left_cut + left_leg * t_left)).norm_squared() };
-            let d_right = if t_right < 0.0 { inf } else { (vel - (right_cut + right_leg * t_right)).norm_squared() };
-
-            if d_cut <= d_left && d_cut <= d_right {
-                let dir = -o1.unit_dir;
-                push_line(lines, Line { point: left_cut + perp(dir) * r_th, dir });
-            } else if d_left <= d_right {
-                if !left_foreign {
-                    let dir = left_leg;
-                    push_line(lines, Line { point: left_cut + perp(dir) * r_th, dir });
-                }
-            } else if !right_foreign {
-                let dir = -right_leg;
-                push_line(lines, Line { point: right_cut + perp(dir) * r_th, dir });
-            }
-        }
-    }
-}
-
-/// A candidate neighbour `j` at squared distance `d` as one integer that orders by distance, then
-/// index. A distance is a number ≥ 0 or NaN: the bits of the numbers order as their values, and
-/// NaN bits sort after them all.
-#[inline]
-fn neighbour_key(d: f64, j: u32) -> u128 {
-    (u128::from(d.to_bits()) << 32) | u128::from(j)
-}
-
-/// The squared distance in a [`neighbour_key`].
-#[inline]
-fn key_distance_sq(key: u128) -> f64 {
-    f64::from_bits((key >> 32) as u64)
-}
-
-/// Sorts ascending; cheapest when `v` is nearly sorted already.
-fn insertion_sort<T: Ord + Copy>(v: &mut [T]) {
-    for k in 1..v.len() {
-        let x = v[k];
-        let mut m = k;
-        while m > 0 && x < v[m - 1] {
-            v[m] = v[m - 1];
-            m -= 1;
-        }
-        v[m] = x;
-    }
-}
-
-/// Inserts `item` into `list`, kept sorted by distance and at most `cap` long (RVO2's insertion
-/// sort: into a full list, an item nearer than the last one pushes the last one out).
-#[inline]
-fn insert_sorted(list: &mut Vec<(f64, usize)>, item: (f64, usize), cap: usize) {
-    if list.len() < cap {
-        list.push(item);
-    } else if list.last().is_none_or(|last| item.0 >= last.0) {
-        return;
-    }
-    let mut i = list.len() - 1;
-    while i != 0 && item.0 < list[i - 1].0 {
-        list[i] = list[i - 1];
-        i -= 1;
-    }
-    list[i] = item;
-}
-
-/// Optimises along line `line_no` subject to lines `0..line_no` and the disc of `radius`
-/// (RVO2's `linearProgram1`). False when the line has no feasible point.
-fn lp1(lines: &[Line], line_no: usize, radius: f64, opt: Vec2, dir_opt: bool, result: &mut Vec2) -> bool {
-    let l = lines[line_no];
-    let dot = l.point.dot(&l.dir);
-    let disc = dot * dot + radius * radius - l.point.norm_squared();
-    if disc.is_nan() || disc < 0.0 {
-        // The max-speed disc lies entirely outside this half-plane.
-        return false;
-    }
-    let sqrt_disc = disc.sqrt();
-    let mut t_left = -dot - sqrt_disc;
-    let mut t_right = -dot + sqrt_disc;
-    for li in &lines[..line_no] {
-        let denom = cross(l.dir, li.dir);
-        let numer = cross(li.dir, l.point - li.point);
-        if denom.abs() <= EPS {
-            // Parallel: either line i excludes all of this line or none of it.
-            if numer < 0.0 {
-                return false;
-            }
-            continue;
-        }
-        let t = numer / denom;
-        if denom >= 0.0 {
-            t_right = t_right.min(t);
-        } else {
-            t_left = t_left.max(t);
-        }
-        if t_left > t_right {
-            return false;
-        }
-    }
-    let t = if dir_opt {
-        if opt.dot(&l.dir) > 0.0 {
-            t_right
-        } else {
-            t_left
-        }
-    } else {
-        l.dir.dot(&(opt - l.point)).clamp(t_left, t_right)
-    };
-    *result = l.point + l.dir * t;
-    true
-}
-
-/// The point of the disc of `radius` inside all half-planes nearest `opt` (or, with `dir_opt`,
-/// furthest in the unit direction `opt`), by incremental 2-D linear programming (RVO2's
-/// `linearProgram2`). Returns the index of the first line it could not satisfy, or
-/// `lines.len()` on success; `result` then holds the best point before that line.
-fn lp2(lines: &[Line], radius: f64, opt: Vec2, dir_opt: bool, result: &mut Vec2) -> usize {
-    *result = if dir_opt {
-        opt * radius
-    } else if opt.norm_squared() > radius * radius {
-        opt.normalize() * radius
-    } else {
-        opt
-    };
-    for (i, l) in lines.iter().enumerate() {
-        if cross(l.dir, l.point - *result) > 0.0 {
-            let before = *result;
-            if !lp1(lines, i, radius, opt, dir_opt, result) {
-                *result = before;
-                return i;
-            }
-        }
-    }
-    lines.len()
-}
-
-/// When the half-planes leave no feasible velocity: the velocity minimising the largest
-/// violation of the agent lines from `begin` on, obstacle lines (`..num_obst`) kept hard
-/// (RVO2's `linearProgram3`, a 3-D program solved as 2-D ones on projected lines).
-fn lp3(lines: &[Line], num_obst: usize, begin: usize, radius: f64, result: &mut Vec2, proj: &mut Vec<Line>) {
-    let mut distance = 0.0;
-    for i in begin..lines.len() {
-        let li = lines[i];
-        if cross(li.dir, li.point - *result) > distance {
-            proj.clear();
-            proj.extend_from_slice(&lines[..num_obst]);
-            for lj in &lines[num_obst..i] {
-                let det = cross(li.dir, lj.dir);
-                let point = if det.abs() <= EPS {
-                    if li.dir.dot(&lj.dir) > 0.0 {
-                        // Same direction: line j is never the binding one here.
-                        continue;
-                    }
-                    (li.point + lj.point) * 0.5
-                } else {
-                    li.point + li.dir * (cross(lj.dir, li.point - lj.point) / det)
-                };
-                push_line(proj, Line { point, dir: (lj.dir - li.dir).normalize() });
-            }
-            let before = *result;
-            if lp2(proj, radius, perp(li.dir), true, result) < proj.len() {
-                // The current result is feasible by construction, so a failure here is
-                // rounding: keep what we had.
-                *result = before;
-            }
-            distance = cross(li.dir, li.point - *result);
-        }
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::crowd::fixtures::{agent, chevron};
     use crate::obstacles::Polygon;
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
     const DT: f64 = 0.25;
     const R: f64 = 0.3;
-
-    fn agent(x: f64, y: f64) -> Agent {
-        Agent { pos: Vec2::new(x, y), vel: Vec2::zeros(), radius: R, v_pref: 1.0 }
-    }
 
     /// CrowdNav's ORCA preferred velocity (full speed toward the goal, slower within 1 m), with
     /// the tiny random perturbation RVO2's examples add, because ORCA deadlocks in perfectly
@@ -758,68 +363,6 @@ mod tests {
             }
         }
         gap
-    }
-
-    /// RVO2's `insertAgentNeighbor`, candidates in index order: the list `nearest` must build.
-    fn rvo2_neighbours(positions: &[Vec2], pos: Vec2, skip: Option<usize>, p: &OrcaParams) -> Vec<usize> {
-        let mut list: Vec<(f64, usize)> = Vec::new();
-        let mut range_sq = p.neighbor_dist * p.neighbor_dist;
-        for (j, q) in positions.iter().enumerate() {
-            let d = (q - pos).norm_squared();
-            let nearer = d < range_sq;
-            if Some(j) == skip || p.max_neighbors == 0 || !nearer {
-                continue;
-            }
-            if list.len() < p.max_neighbors {
-                list.push((d, j));
-            }
-            let mut i = list.len() - 1;
-            while i != 0 && d < list[i - 1].0 {
-                list[i] = list[i - 1];
-                i -= 1;
-            }
-            list[i] = (d, j);
-            if list.len() == p.max_neighbors {
-                range_sq = list[list.len() - 1].0;
-            }
-        }
-        list.into_iter().map(|(_, j)| j).collect()
-    }
-
-    #[test]
-    fn nearest_neighbours_are_rvo2s_whatever_order_is_kept() {
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
-        for case in 0..400 {
-            let params = OrcaParams {
-                max_neighbors: rng.random_range(0..12),
-                neighbor_dist: [10.0, 2.0, 0.5][case % 3],
-                ..OrcaParams::default()
-            };
-            let mut orca = Orca::new(params, &ObstacleSet::default());
-            orca.orders.resize_with(3, KeptOrder::default);
-            let n = rng.random_range(1..30);
-            // Coarse positions make ties in distance; a NaN is never a neighbour.
-            let mut positions: Vec<Vec2> = (0..n)
-                .map(|_| Vec2::new(rng.random_range(-6..6) as f64 * 0.5, rng.random_range(-6..6) as f64 * 0.5))
-                .collect();
-            if case % 7 == 0 {
-                positions[n / 2].x = f64::NAN;
-            }
-            // Several plans of one agent, everybody moving between them: its kept order is
-            // stale (or, from another agent's slot, of other candidates).
-            let me = rng.random_range(0..n);
-            for _ in 0..4 {
-                for q in positions.iter_mut() {
-                    // On the grid, so ties in distance stay.
-                    *q += Vec2::new(rng.random_range(-1..=1) as f64 * 0.5, rng.random_range(-1..=1) as f64 * 0.5);
-                }
-                let pos = positions[me];
-                orca.positions.clone_from(&positions);
-                let count = orca.nearest(pos, Some(me), Some(me % 3));
-                let got: Vec<usize> = orca.cand[..count].iter().map(|&k| k as u32 as usize).collect();
-                assert_eq!(got, rvo2_neighbours(&positions, pos, Some(me), &params), "case {case}");
-            }
-        }
     }
 
     #[test]
@@ -959,15 +502,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         let obstacles = ObstacleSet::new(vec![
             Polygon::from_segment(Vec2::new(-4.0, 1.0), Vec2::new(4.0, 1.5), 0.2).unwrap(),
-            Polygon::new(vec![
-                // A chevron: its vertex at (0, -2.2) is not convex.
-                Vec2::new(-1.0, -3.0),
-                Vec2::new(1.0, -3.0),
-                Vec2::new(1.0, -1.5),
-                Vec2::new(0.0, -2.2),
-                Vec2::new(-1.0, -1.5),
-            ])
-            .unwrap(),
+            chevron(),
         ]);
         let mut orca = Orca::new(OrcaParams::default(), &obstacles);
         for _ in 0..300 {

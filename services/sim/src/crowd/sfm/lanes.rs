@@ -16,7 +16,8 @@
 //! FMA is deliberately not used: it would change the rounding, so a trajectory would depend on
 //! the CPU it ran on.
 
-use super::{Derived, SocialForce, ATAN_POLY, MAX_EXPONENT};
+use super::fast_math::{abs_atan2_lane, exp_lane, MAX_EXPONENT};
+use super::{Derived, SocialForce};
 use crate::geometry::Vec2;
 use crate::obstacles::Polygon;
 
@@ -157,81 +158,6 @@ impl AgentLanes {
         ] {
             v.resize(len, 0.0);
         }
-    }
-}
-
-/// `x.exp()` exactly as [`super::fast_exp`] computes it, without branches: 2^k is built from the
-/// bits of the rounded `x·log2 e` (no float-to-integer conversion, which AVX2 lacks), and one
-/// scaling suffices because k ∈ [−1010, 1010] keeps every intermediate a normal number.
-#[inline(always)]
-#[allow(clippy::excessive_precision)]
-pub(super) fn exp_lane(x: f64) -> f64 {
-    const LN2_HI: f64 = 0.693_147_180_369_123_8;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    const ROUND: f64 = 6_755_399_441_055_744.0;
-    let ok = x > -700.0; // false for NaN
-    let xc = if ok {
-        if x < 700.0 {
-            x
-        } else {
-            700.0
-        }
-    } else {
-        0.0
-    };
-    let shifted = xc * std::f64::consts::LOG2_E + ROUND;
-    let kf = shifted - ROUND;
-    // `shifted` lies in [2^52, 2^53), where consecutive integers are consecutive bit patterns.
-    let k = (shifted.to_bits() as i64).wrapping_sub(ROUND.to_bits() as i64);
-    let r = (xc - kf * LN2_HI) - kf * LN2_LO;
-    let r2 = r * r;
-    let r4 = r2 * r2;
-    let r8 = r4 * r4;
-    let q0 = 1.0 + r;
-    let q1 = 1.0 / 2.0 + r * (1.0 / 6.0);
-    let q2 = 1.0 / 24.0 + r * (1.0 / 120.0);
-    let q3 = 1.0 / 720.0 + r * (1.0 / 5040.0);
-    let q4 = 1.0 / 40_320.0 + r * (1.0 / 362_880.0);
-    let q5 = 1.0 / 3_628_800.0 + r * (1.0 / 39_916_800.0);
-    let p = (q0 + q1 * r2) + (q2 + q3 * r2) * r4 + (q4 + q5 * r2) * r8;
-    let scale = f64::from_bits((k.wrapping_add(1023) as u64) << 52);
-    if ok {
-        p * scale
-    } else {
-        0.0
-    }
-}
-
-/// [`super::abs_atan2`] without branches.
-#[inline(always)]
-pub(super) fn abs_atan2_lane(y: f64, x: f64) -> f64 {
-    let ax = x.abs();
-    let swap = y > ax;
-    let lo = if swap { ax } else { y };
-    let hi = if swap { y } else { ax };
-    let a = lo / hi;
-    let u = a * a;
-    let c = &ATAN_POLY;
-    let u2 = u * u;
-    let u4 = u2 * u2;
-    let u8 = u4 * u4;
-    let p01 = c[10] + c[9] * u;
-    let p23 = c[8] + c[7] * u;
-    let p45 = c[6] + c[5] * u;
-    let p67 = c[4] + c[3] * u;
-    let p89 = c[2] + c[1] * u;
-    let p03 = p01 + p23 * u2;
-    let p47 = p45 + p67 * u2;
-    let p8a = p89 + c[0] * u2;
-    let p = p03 + p47 * u4 + p8a * u8;
-    let r = a * p;
-    let r = if swap { std::f64::consts::FRAC_PI_2 - r } else { r };
-    let r = if x < 0.0 { std::f64::consts::PI - r } else { r };
-    // Also for NaN.
-    if hi > 0.0 {
-        r
-    } else {
-        0.0
     }
 }
 
