@@ -15,13 +15,13 @@
 //! are those of the AVX2 kernels. Without valgrind (`cargo bench --bench crowd_ir`) it prints the
 //! fastest batch of every case, a timing that other load disturbs less than a mean.
 
+mod common;
+
 use socialstar_sim::crowd::orca::{OrcaParams, OrcaReplan};
 use socialstar_sim::crowd::sfm::SfmParams;
 use socialstar_sim::crowd::{Agent, Crowd, CrowdModelKind, Human};
-use socialstar_sim::env::{Env, EnvConfig};
+use socialstar_sim::env::EnvConfig;
 use socialstar_sim::obstacles::ObstacleSet;
-use socialstar_sim::policy::{AStarFollow, Policy};
-use socialstar_sim::scenario::{Scenario, ScenarioLimits};
 use socialstar_sim::Vec2;
 use std::hint::black_box;
 use std::time::Instant;
@@ -61,26 +61,9 @@ fn replan(name: &str) -> OrcaReplan {
 
 /// `sim`'s `crowd_step` state: the bench scenario 2 s into episode 1.
 fn warmed(model: &str, count: usize, wall: bool, replan: OrcaReplan) -> Case {
-    let wall = if wall {
-        "[[obstacles]]\nkind = \"segment\"\nfrom = [-1.5, 2.5]\nto = [1.5, 2.5]\nthickness = 0.2\n"
-    } else {
-        ""
-    };
-    let text = format!(
-        "name = \"bench\"\ntime_limit = 1000.0\n[robot]\nstart = [-6.0, -6.5]\ngoal = [6.0, -6.5]\nv_pref = 0.5\n\
-         [crowd]\nmodel = \"{model}\"\nobservation_noise = 0.05\n[crowd.generator]\nkind = \"circle_crossing\"\n\
-         count = {count}\nradius = 4.0\n{wall}[map]\nresolution = 0.1\nbounds = [[-7.0, -7.0], [7.0, 7.0]]\n"
-    );
-    let scenario = Scenario::from_toml(&text, "bench", ScenarioLimits::default()).expect("bench scenario");
     let mut cfg = EnvConfig::default();
     cfg.orca.replan = replan;
-    let mut env = Env::new(scenario, cfg).expect("env");
-    env.reset(1).expect("reset");
-    let mut policy = AStarFollow;
-    for _ in 0..8 {
-        let a = policy.act(env.observation(), env.world());
-        env.step(a);
-    }
+    let env = common::warmed_env_with(model, count, wall, cfg);
     let r = env.robot();
     let robot = Agent { pos: r.pos, vel: r.vel, radius: r.radius, v_pref: r.v_pref };
     Case { crowd: env.crowd().clone(), robot, obstacles: env.world().obstacles.clone(), decisions: 1 }
