@@ -10,12 +10,13 @@
 //!     configs/models/social-astar.safetensors circle_crossing 100
 //! ```
 
+mod common;
+
 use candle_core::{DType, Device, Result, Tensor, D};
 use socialstar_agent::features::StateBatch;
 use socialstar_agent::model::{masked_softmax, Mlp, ValueNet};
 use socialstar_agent::{checkpoint, registry};
 use socialstar_sim::env::Env;
-use socialstar_sim::policy::Policy;
 use socialstar_sim::scenario::Scenario;
 
 /// A value rounded to the nearest bf16 (round to nearest even), kept in f32.
@@ -85,12 +86,7 @@ fn run() -> std::result::Result<(), Box<dyn std::error::Error>> {
     let mut env = Env::new(Scenario::load(scenario)?, env_cfg)?;
     let (mut decisions, mut bf16_differs, mut f32_differs, mut max_dv) = (0u64, 0u64, 0u64, 0f32);
     for seed in 0..episodes {
-        env.reset(seed)?;
-        policy.reset(seed, env.world());
-        let discount = policy.step_discount(env.world());
-        loop {
-            let obs = env.observation().clone();
-            let (chosen, action) = policy.select(&obs, env.world());
+        common::episode(&mut env, &mut policy, seed, |policy, d| {
             let batch = policy.last_lookahead().batch.clone();
             if !batch.is_empty() {
                 let low = values_bf16(&network.net, &batch)?;
@@ -98,15 +94,12 @@ fn run() -> std::result::Result<(), Box<dyn std::error::Error>> {
                 let fast = policy.values(&batch);
                 let la = policy.last_lookahead();
                 decisions += 1;
-                bf16_differs += u64::from(la.best(&low, scale, discount) != chosen);
-                f32_differs += u64::from(la.best(&candle, scale, discount) != chosen);
+                bf16_differs += u64::from(la.best(&low, scale, d.discount) != d.chosen);
+                f32_differs += u64::from(la.best(&candle, scale, d.discount) != d.chosen);
                 max_dv = low.iter().zip(&fast).map(|(a, b)| (a - b).abs()).fold(max_dv, f32::max);
             }
-            let step = env.step(action);
-            if step.terminated || step.truncated {
-                break;
-            }
-        }
+            Ok(())
+        })?;
     }
     let pct = |k: u64| 100.0 * k as f64 / decisions.max(1) as f64;
     println!(

@@ -9,10 +9,11 @@
 //!     configs/models/social-astar.safetensors circle_crossing 23 [FIRST_STEP]
 //! ```
 
+mod common;
+
 use socialstar_agent::registry;
 use socialstar_sim::env::Env;
 use socialstar_sim::families::{Family, Split, Spread};
-use socialstar_sim::policy::Policy;
 use socialstar_sim::scenario::Scenario;
 
 fn main() {
@@ -41,17 +42,13 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
         None => Scenario::load(scenario)?,
     };
     let mut env = Env::new(scenario, env_cfg)?;
-    env.reset(seed)?;
-    policy.reset(seed, env.world());
-    let discount = policy.step_discount(env.world());
-    loop {
-        let obs = env.observation().clone();
-        let (chosen, action) = policy.select(&obs, env.world());
-        if env.steps() >= first {
+    common::episode(&mut env, &mut policy, seed, |policy, d| {
+        let (obs, chosen, action) = (d.obs, d.chosen, d.action);
+        if d.env.steps() >= first {
             let batch = policy.last_lookahead().batch.clone();
             let values = policy.values(&batch);
             let (la, scale) = (policy.last_lookahead(), policy.reward_scale());
-            let score = |i: usize| la.score_of(i, &values, scale, discount);
+            let score = |i: usize| la.score_of(i, &values, scale, d.discount);
             let mut order: Vec<usize> = (0..values.len()).collect();
             order.sort_by(|&a, &b| score(b).total_cmp(&score(a)));
             let top: Vec<String> = order.iter().take(4).map(|&i| format!("{i}:{:.3}", score(i))).collect();
@@ -76,10 +73,8 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
                 within.join(" ")
             );
         }
-        let step = env.step(action);
-        if step.terminated || step.truncated {
-            println!("{:?} after {} steps", env.outcome(), env.steps());
-            return Ok(());
-        }
-    }
+        Ok(())
+    })?;
+    println!("{:?} after {} steps", env.outcome(), env.steps());
+    Ok(())
 }

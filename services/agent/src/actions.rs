@@ -1,4 +1,4 @@
-//! The discrete action sets (SPEC §2).
+//! The discrete action sets (docs/model.md).
 //!
 //! Holonomic: CrowdNav's 81 — stop plus 5 exponentially spaced speeds × 16 directions, the
 //! directions measured from the direction to the local goal so that "straight at it" is always

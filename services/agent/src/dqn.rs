@@ -21,7 +21,7 @@ pub enum Loss {
     Huber,
 }
 
-/// Learning constants (SPEC §2; Table 1 where it gives them). γ is the environment's
+/// Learning constants (docs/model.md; Table 1 where it gives them). γ is the environment's
 /// (`env.gamma`): one per-step discount γ^Δt serves the lookahead, the targets and the returns.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -6,7 +6,7 @@
 //! robot row means and how a pedestrian row widens into the network's input, so replay, the
 //! learner and the workers need no second message type.
 //!
-//! - [`FeatureLayout::SocialAStar`] (SPEC §2): robot [d_g, θ_{g^l}, v_x, v_y, r, v_pref] with
+//! - [`FeatureLayout::SocialAStar`] (docs/model.md): robot [d_g, θ_{g^l}, v_x, v_y, r, v_pref] with
 //!   d_g the A* path length; pedestrian [p_x, p_y, v_x, v_y, r_k + r] as carried.
 //! - [`FeatureLayout::SarlStar`]: CrowdNav's `rotate()` with the A* local goal as the goal —
 //!   robot [d_g, v_pref, θ, r, v_x, v_y] with d_g = |g^l − p| (Euclidean) and θ the heading minus

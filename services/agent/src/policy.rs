@@ -6,7 +6,7 @@
 
 use crate::actions::{ActionConfig, ActionSet};
 use crate::dqn::Network;
-use crate::fastnet::{FastNet, Workspace};
+use crate::fastnet::{FastNet, FastNetError, Workspace};
 use crate::features::FeatureLayout;
 use crate::lookahead::{robot_of, Lookahead};
 use crate::sarl_star;
@@ -82,7 +82,7 @@ impl ValuePolicy {
         actions: ActionConfig,
         slots: usize,
         reward_scale: f64,
-    ) -> candle_core::Result<Self> {
+    ) -> Result<Self, FastNetError> {
         Ok(Self::new(name, FastNet::from_network(network)?, actions, slots, reward_scale))
     }
 

@@ -8,6 +8,7 @@
 
 use crate::checkpoint::{self, CheckpointError};
 use crate::dqn::Network;
+use crate::fastnet::FastNetError;
 use crate::features::FeatureLayout;
 use crate::policy::ValuePolicy;
 use candle_core::Device;
@@ -39,7 +40,7 @@ pub enum PolicyError {
     #[error("checkpoint {path} holds a `{found}` model, not `{name}`")]
     WrongPolicy { path: String, found: String, name: String },
     #[error("checkpoint {path}: {source}")]
-    Weights { path: String, source: candle_core::Error },
+    Weights { path: String, source: FastNetError },
     #[error(
         "checkpoint {path}: a `{name}` model needs the `{expected:?}` feature layout, its record says `{found:?}`"
     )]

@@ -5,7 +5,7 @@
 use crate::actions::ActionConfig;
 use crate::checkpoint::{self, CheckpointError, CheckpointRecord};
 use crate::dqn::{DqnConfig, Network};
-use crate::fastnet::{FastNet, FastTrainer, TrainerConfig};
+use crate::fastnet::{FastNet, FastNetError, FastTrainer, TrainerConfig};
 use crate::features::FeatureLayout;
 use crate::model::NetworkConfig;
 use crate::policy::{SearchConfig, ValuePolicy};
@@ -175,6 +175,8 @@ pub enum TrainError {
     Checkpoint(#[from] CheckpointError),
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
+    #[error(transparent)]
+    FastNet(#[from] FastNetError),
     #[error("cannot write the training log {path}: {message}")]
     Log { path: PathBuf, message: String },
     #[error("invalid configuration: {0}")]
@@ -183,7 +185,7 @@ pub enum TrainError {
     Diverged { updates: u64 },
 }
 
-/// One row of train_log.csv (SPEC §4).
+/// One row of train_log.csv (docs/cli.md).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LogRow {
     pub wall_s: f64,

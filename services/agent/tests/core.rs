@@ -1,9 +1,11 @@
 //! The learning core's contracts: invariances of the network, the lookahead's choice, TD
 //! targets, the target network, checkpoints.
 
+mod common;
+
 use candle_core::Device;
 use socialstar_agent::actions::{ActionConfig, ActionSet};
-use socialstar_agent::checkpoint::{self, CheckpointRecord};
+use socialstar_agent::checkpoint;
 use socialstar_agent::dqn::{DqnConfig, Learner, Network};
 use socialstar_agent::features::StateBatch;
 use socialstar_agent::lookahead::Lookahead;
@@ -204,19 +206,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let n = net();
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("m.safetensors");
-    let record = CheckpointRecord {
-        policy: "social-astar".into(),
-        network: NetworkConfig::default(),
-        actions: ActionConfig::default(),
-        git_commit: None,
-        config: serde_json::Value::Null,
-        seed: 1,
-        env_steps: 2,
-        episodes: 3,
-        updates: 4,
-        wall_time_s: 5.0,
-        evaluation: serde_json::Value::Null,
-    };
+    let record = common::record("social-astar", NetworkConfig::default(), serde_json::Value::Null);
     checkpoint::save(&path, &n, &record).unwrap();
     let (loaded, rec) = checkpoint::load(&path, &Device::Cpu).unwrap();
     assert_eq!(rec, record);

@@ -1,6 +1,8 @@
 //! The SARL* baseline: CrowdNav's rotated state worked by hand, the costmap check, checkpoints
 //! of the SARL* layout, and that imitation of ORCA lowers the Monte-Carlo regression loss.
 
+mod common;
+
 use candle_core::Device;
 use socialstar_agent::actions::{ActionConfig, ActionSet};
 use socialstar_agent::checkpoint::{self, CheckpointRecord};
@@ -176,19 +178,7 @@ fn social_astar_policies_have_no_costmap() {
 }
 
 fn record(config: serde_json::Value) -> CheckpointRecord {
-    CheckpointRecord {
-        policy: "sarl-star".into(),
-        network: sarl_config(),
-        actions: ActionConfig::default(),
-        git_commit: None,
-        config,
-        seed: 1,
-        env_steps: 2,
-        episodes: 3,
-        updates: 4,
-        wall_time_s: 5.0,
-        evaluation: serde_json::Value::Null,
-    }
+    common::record("sarl-star", sarl_config(), config)
 }
 
 fn load_err(name: &str, path: &std::path::Path, env: &EnvConfig) -> PolicyError {
@@ -223,7 +213,8 @@ fn sarl_star_checkpoint_round_trip() {
     assert_eq!(v(&net), v(&loaded));
     // FastNet reads the 13-wide input and agrees with candle.
     let fast = FastNet::from_network(&loaded).unwrap();
-    assert_eq!((fast.layout(), fast.robot_dim(), fast.human_dim()), (FeatureLayout::SarlStar, 6, 7));
+    let layout = fast.layout();
+    assert_eq!((layout, layout.robot_dim(), layout.human_dim()), (FeatureLayout::SarlStar, 6, 7));
     let mut out = Vec::new();
     fast.forward(&batch, &mut Workspace::new(), &mut out).unwrap();
     assert!(close(&out, &v(&net)), "{out:?}");
