@@ -75,6 +75,19 @@ pub enum Outcome {
     Timeout,
 }
 
+impl Outcome {
+    /// Its name as serde writes it: metrics.json, the report and the `outcome` label of
+    /// `socialstar_worker_episodes_total` all use this one word.
+    pub fn label(self) -> &'static str {
+        match self {
+            Outcome::Running => "running",
+            Outcome::Success => "success",
+            Outcome::Collision => "collision",
+            Outcome::Timeout => "timeout",
+        }
+    }
+}
+
 /// What the reward of one step depends on; the environment and the agent's lookahead fill it
 /// in the same way, so they agree on every branch.
 #[derive(Debug, Clone, Copy, PartialEq)]
