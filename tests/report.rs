@@ -220,7 +220,7 @@ fn report_has_the_papers_tables_runs_every_policy_and_is_deterministic() {
         assert!(index.contains("**Not decided: SARL\\* is not available (no model shipped).**"), "{index}");
     }
     assert!(index.contains("reserved, not built in this version"));
-    assert!(index.contains("Quality bar (issue 7)") && index.contains("met"));
+    assert!(index.contains("## Quality bar: ") && index.contains("met"));
     assert!(index.contains("## Scenario families (`socialstar suite`)") && index.contains("suite/suite.md"));
     assert!(index.contains("## Start-position sweep (paper_s1)"), "{index}");
     for f in ["suite/suite.md", "suite/suite.csv", "suite/figures/suite-door.svg", "start_sweep.csv"] {

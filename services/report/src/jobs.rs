@@ -1,7 +1,15 @@
 //! Running independent jobs on several threads with results in job order, so that what the
-//! report and the suite write never depends on the thread count.
+//! report, the suite and the sweep write never depends on the thread count; and the policies
+//! each of their threads builds once and keeps.
 
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use socialstar_sim::env::Env;
+use socialstar_sim::eval::{run_episode, EpisodeRecord};
+use socialstar_sim::policy::Policy;
+
+use crate::comparison::{PolicyEntry, PolicyStatus};
+use crate::error::ReportError;
 
 /// Runs every job on `threads` threads (each with its own state from `init`, for caches such as
 /// environments and policies) and returns the results in job order. On failure the error of
@@ -56,6 +64,78 @@ where
     }
     // Without an error every job ran, so every slot is filled.
     slots.into_iter().collect::<Option<Vec<_>>>().ok_or_else(panicked)
+}
+
+/// One thread's policies, each built from its factory when first needed and kept for the
+/// thread's later jobs (the report, the suite and the sweep all run this way).
+pub(crate) struct PolicyCache(Vec<Option<Box<dyn Policy + Send>>>);
+
+impl PolicyCache {
+    /// Room for every policy of `entries`, none built yet.
+    pub(crate) fn new(entries: &[PolicyEntry]) -> Self {
+        Self(entries.iter().map(|_| None).collect())
+    }
+
+    /// Policy `p` of `entries`, built on first use; `None` when it is not available.
+    pub(crate) fn get(
+        &mut self,
+        entries: &[PolicyEntry],
+        p: usize,
+    ) -> Result<Option<&mut (dyn Policy + Send + 'static)>, ReportError> {
+        let entry = &entries[p];
+        let policy = match &mut self.0[p] {
+            Some(policy) => policy,
+            slot => {
+                let PolicyStatus::Available { factory, .. } = &entry.status else { return Ok(None) };
+                slot.insert(factory().map_err(|message| ReportError::Policy { policy: entry.name.clone(), message })?)
+            }
+        };
+        Ok(Some(policy.as_mut()))
+    }
+
+    /// One episode of policy `p` of `entries` on `env` with `seed`, its trajectory kept if
+    /// `record`; `None` when the policy is not available. An error names the policy, the
+    /// `scenario` and the seed.
+    pub(crate) fn run_episode(
+        &mut self,
+        entries: &[PolicyEntry],
+        p: usize,
+        env: &mut Env,
+        scenario: &str,
+        seed: u64,
+        record: bool,
+    ) -> Result<Option<EpisodeRecord>, ReportError> {
+        let Some(policy) = self.get(entries, p)? else { return Ok(None) };
+        run_episode(env, policy, seed, record).map(Some).map_err(|e| ReportError::Episode {
+            policy: entries[p].name.clone(),
+            scenario: scenario.to_string(),
+            seed,
+            message: e.to_string(),
+        })
+    }
+}
+
+/// Runs every job as [`run_in_order`] does, each thread with its own [`PolicyCache`] of
+/// `policies`; `what` names the runner in the error of a thread that panicked ("a suite thread
+/// panicked").
+pub(crate) fn run_with_policies<J, T>(
+    threads: usize,
+    jobs: &[J],
+    policies: &[PolicyEntry],
+    what: &str,
+    run: impl Fn(&J, &mut PolicyCache) -> Result<T, ReportError> + Sync,
+) -> Result<Vec<T>, ReportError>
+where
+    J: Sync,
+    T: Send,
+{
+    run_in_order(
+        threads,
+        jobs,
+        || PolicyCache::new(policies),
+        run,
+        || ReportError::Invalid(format!("a {what} thread panicked")),
+    )
 }
 
 #[cfg(test)]

@@ -37,6 +37,7 @@
 pub mod comparison;
 mod error;
 pub mod figures;
+mod files;
 mod geom;
 mod jobs;
 pub mod paper;

@@ -1,5 +1,6 @@
-//! The paper's published figures (§5, Tables 2–5), transcribed from
-//! `/work/shared/paper/social-astar-paper.txt`, and the issue's quality bar built on them.
+//! The paper's published figures, transcribed from Tables 2–5 of its §5 ("Socializing A*
+//! Algorithm For Crowd- and Socially-Aware Navigation", the Social A* paper this project
+//! implements), on which the report's comparison and quality bar are built.
 //!
 //! The paper ran its scenarios in Gazebo with its own pedestrian placements; our `paper_s1` …
 //! `paper_s4` are reconstructions (scenarios 1–2 from the stated start and goal, 3–4 from the
@@ -99,7 +100,7 @@ pub const TABLE_5: TrialTable = TrialTable {
     path_m: [[8.01, 7.73, 10.01, 8.09, 10.78], [12.03, 8.36, 8.42, 12.14, 15.79], [28.95, 18.43, 12.28, 14.31, 8.16]],
 };
 
-/// The paper's trial count in Tables 4 and 5 (and the issue's trials per scenario).
+/// The paper's trial count in Tables 4 and 5 (and the report's trials per scenario).
 pub const TRIALS: usize = 5;
 
 /// The figure numbers of the paper for a scenario: (trajectories, distances over time).

@@ -29,17 +29,23 @@ pub(crate) const PLAN: RGBColor = RGBColor(70, 70, 70);
 pub(crate) const GOAL_FILL: RGBColor = RGBColor(255, 193, 7);
 pub(crate) const DISCOMFORT: RGBColor = RGBColor(214, 39, 40);
 
-/// One colour per run (tab10 without purple, which the pedestrians use).
-const RUN_COLORS: [RGBColor; 8] = [
+/// The tab10 palette (matplotlib's categorical colours).
+const TAB10: [RGBColor; 10] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
     RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
     RGBColor(140, 86, 75),
-    RGBColor(23, 190, 207),
-    RGBColor(188, 189, 34),
     RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
 ];
+
+/// One colour per run: tab10 without its purple, which the pedestrians use, and its grey (the
+/// order is the one the figures have always had).
+const RUN_COLORS: [RGBColor; 8] = [TAB10[0], TAB10[1], TAB10[2], TAB10[3], TAB10[5], TAB10[9], TAB10[8], TAB10[6]];
 
 /// A categorical colour (cycles).
 pub(crate) fn run_color(i: usize) -> RGBColor {
@@ -48,19 +54,7 @@ pub(crate) fn run_color(i: usize) -> RGBColor {
 
 /// Categorical colours for lines of one kind (pedestrians in a distance plot, curves).
 pub(crate) fn series_color(i: usize) -> RGBColor {
-    const C: [RGBColor; 10] = [
-        RGBColor(31, 119, 180),
-        RGBColor(255, 127, 14),
-        RGBColor(44, 160, 44),
-        RGBColor(214, 39, 40),
-        RGBColor(148, 103, 189),
-        RGBColor(140, 86, 75),
-        RGBColor(227, 119, 194),
-        RGBColor(127, 127, 127),
-        RGBColor(188, 189, 34),
-        RGBColor(23, 190, 207),
-    ];
-    C[i % C.len()]
+    TAB10[i % TAB10.len()]
 }
 
 type Stops = [(f64, (f64, f64, f64)); 3];

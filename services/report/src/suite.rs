@@ -7,7 +7,7 @@
 //! robot is invisible to it). From the episode records come, per family and policy, the
 //! success, collision and timeout rates, time, path length, SPL, minimum distance, discomfort
 //! frequency, personal-space compliance, time stopped and path irregularity
-//! ([`socialstar_sim::eval::Metrics`]), and for `social-astar` the bars against the
+//! ([`socialstar_sim::eval::Metrics`]), and for `social-astar` its bars against the
 //! non-learned baselines ([`bars`]).
 //!
 //! Written under `out`: `suite.md` (the bars, then one table per family), `suite.csv` (one row
@@ -18,12 +18,13 @@
 use std::path::PathBuf;
 
 use socialstar_sim::env::{Env, EnvConfig};
-use socialstar_sim::eval::{run_episode, EpisodeRecord, Metrics, Trajectory};
+use socialstar_sim::eval::{EpisodeRecord, Metrics, Trajectory};
 use socialstar_sim::families::{Family, Split, Spread};
 use socialstar_sim::scenario::Scenario;
 
-use crate::comparison::{run_label, slug, PolicyCache, PolicyEntry, PolicyStatus};
+use crate::comparison::{available, rate, run_label, slug, time_or_no_success, PolicyEntry, PolicyStatus};
 use crate::error::ReportError;
+use crate::jobs::{run_with_policies, PolicyCache};
 use crate::table::{escape_stars, Table};
 use crate::trajectories_svg;
 
@@ -99,22 +100,16 @@ pub fn run_suite(spec: &SuiteSpec<'_>) -> Result<SuiteOutcome, ReportError> {
     if spec.families.is_empty() {
         return Err(ReportError::Invalid("no family to run".into()));
     }
-    let running: Vec<usize> = (0..spec.policies.len())
-        .filter(|&p| matches!(spec.policies[p].status, PolicyStatus::Available { .. }))
-        .collect();
+    let running = available(spec.policies);
     if running.is_empty() {
         return Err(ReportError::Invalid("no policy to run".into()));
     }
     let jobs: Vec<Job> = (0..spec.families.len())
         .flat_map(|family| (0..spec.seeds as u64).map(move |index| Job { family, index }))
         .collect();
-    let per_layout = crate::jobs::run_in_order(
-        spec.threads,
-        &jobs,
-        || PolicyCache::new(spec.policies),
-        |job, policies: &mut PolicyCache| run_layout(spec, &running, job, policies),
-        || ReportError::Invalid("a suite thread panicked".into()),
-    )?;
+    let per_layout = run_with_policies(spec.threads, &jobs, spec.policies, "suite", |job, policies| {
+        run_layout(spec, &running, job, policies)
+    })?;
     // Regroup: family → policy → records in seed order (jobs are in that order already).
     let mut results = Vec::new();
     let mut first_layouts = Vec::new();
@@ -168,15 +163,7 @@ fn run_layout(
     let mut env = Env::new(scenario.clone(), spec.env).map_err(|e| bad_scenario(e.to_string()))?;
     let mut out = Vec::with_capacity(running.len());
     for &p in running {
-        let entry = &spec.policies[p];
-        let Some(policy) = policies.get(spec.policies, p)? else { continue };
-        let record = run_episode(&mut env, policy, job.index, job.index == 0).map_err(|e| ReportError::Episode {
-            policy: entry.name.clone(),
-            scenario: name.clone(),
-            seed: job.index,
-            message: e.to_string(),
-        })?;
-        out.push(record);
+        out.extend(policies.run_episode(spec.policies, p, &mut env, &name, job.index, job.index == 0)?);
     }
     Ok((scenario, out))
 }
@@ -192,7 +179,7 @@ fn best_baseline<'m>(spec: &SuiteSpec<'_>, metrics: &'m [Option<Metrics>]) -> Op
         .min_by(|(_, a), (_, b)| b.success_rate.total_cmp(&a.success_rate).then(time(a).total_cmp(&time(b))))
 }
 
-/// The bars for `social-astar` on every family (none if it did not run).
+/// The bars for `social-astar` on every family (none if it did not run).
 pub fn bars(spec: &SuiteSpec<'_>, results: &[(Family, Vec<Option<Metrics>>)]) -> Vec<Bar> {
     let Some(judged) = spec.policies.iter().position(|e| e.name == JUDGED) else { return Vec::new() };
     let mut out = Vec::new();
@@ -217,14 +204,14 @@ pub fn bars(spec: &SuiteSpec<'_>, results: &[(Family, Vec<Option<Metrics>>)]) ->
                 bar(
                     "mean time",
                     limit.map_or("n/a".into(), |l| format!("≤ {l:.2} s ({TIME_FACTOR} × {label})")),
-                    time(ours).map_or("no success".into(), |t| format!("{t:.2} s")),
+                    time_or_no_success(time(ours)),
                     matches!((time(ours), limit), (Some(t), Some(l)) if t <= l),
                 );
             } else {
                 bar(
                     "mean time",
                     format!("(not judged: {label} succeeds {} < {TIME_BAR_SUCCESS})", rate(base.success_rate)),
-                    time(ours).map_or("no success".into(), |t| format!("{t:.2} s")),
+                    time_or_no_success(time(ours)),
                     true,
                 );
             }
@@ -250,7 +237,7 @@ pub fn bars(spec: &SuiteSpec<'_>, results: &[(Family, Vec<Option<Metrics>>)]) ->
             bar(
                 "mean time (paper_s3)",
                 format!("≤ {S3_MEAN_TIME} s"),
-                time(ours).map_or("no success".into(), |t| format!("{t:.2} s")),
+                time_or_no_success(time(ours)),
                 time(ours).is_some_and(|t| t <= S3_MEAN_TIME),
             );
             bar(
@@ -262,10 +249,6 @@ pub fn bars(spec: &SuiteSpec<'_>, results: &[(Family, Vec<Option<Metrics>>)]) ->
         }
     }
     out
-}
-
-fn rate(x: f64) -> String {
-    format!("{x:.3}")
 }
 
 fn opt(x: Option<f64>, digits: usize) -> String {
@@ -347,22 +330,17 @@ struct Writer<'a> {
 }
 
 impl Writer<'_> {
+    /// Lists `rel` and returns its path under `out`, its directory made.
     fn path(&mut self, rel: &str) -> Result<PathBuf, ReportError> {
         let path = self.spec.out.join(rel);
-        if let Some(dir) = path.parent() {
-            std::fs::create_dir_all(dir).map_err(|source| ReportError::CreateDir {
-                path: path.clone(),
-                dir: dir.to_path_buf(),
-                source,
-            })?;
-        }
+        crate::files::create_parent(&path)?;
         self.files.push(PathBuf::from(rel));
         Ok(path)
     }
 
     fn write(&mut self, rel: &str, text: &str) -> Result<(), ReportError> {
         let path = self.path(rel)?;
-        std::fs::write(&path, text).map_err(|source| ReportError::Write { path, source })
+        crate::files::write(&path, text)
     }
 
     fn write_metrics(&mut self, results: &[(Family, Vec<Option<Metrics>>)]) -> Result<(), ReportError> {

@@ -10,12 +10,12 @@
 //! on the thread count.
 
 use socialstar_sim::env::{Env, EnvConfig, Outcome};
-use socialstar_sim::eval::run_episode;
 use socialstar_sim::families::{Family, Split, Spread};
 use socialstar_sim::scenario::{Scenario, ScenarioLimits};
 
-use crate::comparison::{PolicyCache, PolicyEntry, PolicyStatus};
+use crate::comparison::{available, PolicyEntry};
 use crate::error::ReportError;
+use crate::jobs::{run_with_policies, PolicyCache};
 
 /// Episodes per cell by default.
 pub const DEFAULT_LAYOUTS: usize = 10;
@@ -99,9 +99,7 @@ pub fn run_sweep(spec: &SweepSpec) -> Result<Vec<(usize, Vec<SweepCell>)>, Repor
             return Err(ReportError::Invalid(format!("the sweep's start {axis}[{k}] is not finite ({v})")));
         }
     }
-    let running: Vec<usize> = (0..spec.policies.len())
-        .filter(|&p| matches!(spec.policies[p].status, PolicyStatus::Available { .. }))
-        .collect();
+    let running = available(spec.policies);
     if running.is_empty() {
         return Ok(Vec::new());
     }
@@ -111,13 +109,9 @@ pub fn run_sweep(spec: &SweepSpec) -> Result<Vec<(usize, Vec<SweepCell>)>, Repor
         .flat_map(|&y| spec.xs.iter().map(move |&x| (x, y)))
         .flat_map(|(x, y)| (0..spec.layouts as u64).map(move |layout| Job { x, y, layout }))
         .collect();
-    let per_job = crate::jobs::run_in_order(
-        spec.threads,
-        &jobs,
-        || PolicyCache::new(spec.policies),
-        |job, policies: &mut PolicyCache| run_job(spec, &running, job, policies),
-        || ReportError::Invalid("a sweep thread panicked".into()),
-    )?;
+    let per_job = run_with_policies(spec.threads, &jobs, spec.policies, "sweep", |job, policies| {
+        run_job(spec, &running, job, policies)
+    })?;
     // Jobs come cell by cell, `layouts` each, so each chunk is one cell.
     let mut out: Vec<(usize, Vec<SweepCell>)> = running.iter().map(|&p| (p, Vec::new())).collect();
     for (cell_jobs, tallies) in jobs.chunks(spec.layouts).zip(per_job.chunks(spec.layouts)) {
@@ -156,15 +150,8 @@ fn run_job(
     let mut env = Env::new(scenario, spec.env).map_err(|e| bad_scenario(e.to_string()))?;
     let mut out = Vec::with_capacity(running.len());
     for &p in running {
-        let entry = &spec.policies[p];
-        let Some(policy) = policies.get(spec.policies, p)? else { continue };
-        let record = run_episode(&mut env, policy, job.layout, false).map_err(|e| ReportError::Episode {
-            policy: entry.name.clone(),
-            scenario: name.clone(),
-            seed: job.layout,
-            message: e.to_string(),
-        })?;
-        out.push(Tally { outcome: record.outcome, time: record.nav_time_s });
+        let record = policies.run_episode(spec.policies, p, &mut env, &name, job.layout, false)?;
+        out.extend(record.map(|r| Tally { outcome: r.outcome, time: r.nav_time_s }));
     }
     Ok(out)
 }
@@ -172,7 +159,7 @@ fn run_job(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::comparison::PolicyFactory;
+    use crate::comparison::{PolicyFactory, PolicyStatus};
     use socialstar_sim::crowd::orca::OrcaParams;
     use socialstar_sim::crowd::sfm::SfmParams;
     use socialstar_sim::policy::baseline;
