@@ -36,16 +36,6 @@ pub(super) fn position(p: (f64, f64)) -> String {
     format!("({:.1}, {:.1})", p.0, p.1)
 }
 
-/// An outcome as the tables name it.
-pub(super) fn outcome_word(o: Outcome) -> &'static str {
-    match o {
-        Outcome::Success => "success",
-        Outcome::Collision => "collision",
-        Outcome::Timeout => "timeout",
-        Outcome::Running => "running",
-    }
-}
-
 /// How many of the records reached the goal.
 pub(super) fn successes(records: &[EpisodeRecord]) -> usize {
     records.iter().filter(|r| r.outcome == Outcome::Success).count()
@@ -68,7 +58,7 @@ pub(crate) fn run_label(prefix: &str, r: &EpisodeRecord) -> String {
         Some(t) => format!("{prefix}: success, {t:.1} s"),
         None => {
             let end = r.trajectory.as_ref().and_then(|t| t.frames.last()).map_or(0.0, |f| f.time);
-            format!("{prefix}: {} at {end:.1} s", outcome_word(r.outcome))
+            format!("{prefix}: {} at {end:.1} s", r.outcome.label())
         }
     }
 }

@@ -3,7 +3,7 @@
 
 use socialstar_sim::eval::Metrics;
 
-use super::format::{f2, mean_path, mean_time, outcome_word, paper_column, pf, position, rate, successes};
+use super::format::{f2, mean_path, mean_time, paper_column, pf, position, rate, successes};
 use super::runs::Runs;
 use super::{PolicyEntry, PolicyStatus, ReportSpec, CIRCLE, PAPER_SCENARIOS};
 use crate::paper::{self, SummaryTable, TrialTable, SOCIAL_ASTAR, TRIALS};
@@ -153,7 +153,7 @@ pub(super) fn trial_table(paper: &TrialTable, scenario: usize, spec: &ReportSpec
                 let ours = match (&e.status, runs.get(p, scenario)) {
                     (PolicyStatus::Available { .. }, Some(recs)) => match row {
                         r if r < TRIALS => match recs.get(r) {
-                            Some(rec) if time => rec.nav_time_s.map_or_else(|| outcome_word(rec.outcome).into(), f2),
+                            Some(rec) if time => rec.nav_time_s.map_or_else(|| rec.outcome.label().into(), f2),
                             Some(rec) => f2(rec.path_length_m),
                             None => String::new(),
                         },
@@ -286,7 +286,7 @@ pub(super) fn episodes_table(spec: &ReportSpec, runs: &Runs) -> Table {
                 spec.policies[*p].name.clone(),
                 runs.scenarios[*s].spec.name.clone(),
                 r.seed.to_string(),
-                outcome_word(r.outcome).to_string(),
+                r.outcome.label().to_string(),
                 opt(r.nav_time_s),
                 r.path_length_m.to_string(),
                 opt(r.min_distance_m),
