@@ -1,5 +1,5 @@
 # Prometheus for the docker compose deployment (deploy/docker-compose.yml): every service's
-# /metrics (names in SPEC §7). The singletons are fixed targets; the workers scale, so each
+# /metrics (names in docs/prometheus.md). The singletons are fixed targets; the workers scale, so each
 # replica is found by DNS service discovery on the compose network (Docker's DNS answers the
 # service name `worker` with one A record per replica, all serving /metrics on port 9110).
 global:

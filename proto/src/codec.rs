@@ -41,7 +41,7 @@ mod sealed {
     pub trait Sealed {}
 }
 
-/// A message of the binary codec. Implemented for exactly the messages of SPEC §6, each with its
+/// A message of the binary codec. Implemented for exactly the messages of docs/wire.md, each with its
 /// own kind byte; sealed, so that the kind bytes are assigned in this one place.
 pub trait Message: Serialize + DeserializeOwned + sealed::Sealed {
     /// The kind byte of the frame header.
@@ -241,7 +241,7 @@ pub fn decode<M: Message>(bytes: &[u8]) -> Result<M, DecodeError> {
 }
 
 /// The kind byte of a frame after checking its length, magic and version; [`decode`] starts
-/// here, and a subscriber that gets several kinds on one key (none does in SPEC §6, but a
+/// here, and a subscriber that gets several kinds on one key (none does in docs/wire.md, but a
 /// recorder might) can dispatch on it.
 pub fn peek_kind(bytes: &[u8]) -> Result<u8, DecodeError> {
     let header = bytes.get(..HEADER_LEN).ok_or(DecodeError::Short { len: bytes.len() })?;
@@ -256,9 +256,20 @@ pub fn peek_kind(bytes: &[u8]) -> Result<u8, DecodeError> {
     Ok(header[6])
 }
 
-// The kind bytes are part of the schema: they must stay distinct.
+/// Every message's kind byte, one per [`Message`] implementation. The kind bytes are part of
+/// the schema: the check below keeps them distinct, at compile time.
+pub const MESSAGE_KINDS: [u8; 7] = [
+    TransitionBatch::KIND,
+    EpisodeSummary::KIND,
+    Weights::KIND,
+    SampleRequest::KIND,
+    SampleReply::KIND,
+    PriorityUpdate::KIND,
+    StreamDemand::KIND,
+];
+
 const _: () = {
-    let kinds = [TransitionBatch::KIND, EpisodeSummary::KIND, Weights::KIND, SampleRequest::KIND, SampleReply::KIND];
+    let kinds = MESSAGE_KINDS;
     let mut i = 0;
     while i < kinds.len() {
         let mut j = i + 1;

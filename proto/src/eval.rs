@@ -9,7 +9,7 @@ use socialstar_sim::eval::Metrics;
 pub const MAX_EVAL_REQUEST_BYTES: usize = 1 << 20;
 
 /// A query on `keys::eval(run)`, e.g.
-/// `{"scenario": "corridor", "policy": "social-astar", "episodes": 20, "seed": 7}`.
+/// `{"scenario": "paper_s3", "policy": "social-astar", "episodes": 20, "seed": 7}`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct EvalRequest {
@@ -70,7 +70,7 @@ impl EvalRequest {
     }
 }
 
-/// What one eval query may cost (SPEC §6); the evaluator's configuration.
+/// What one eval query may cost (docs/wire.md); the evaluator's configuration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EvalLimits {

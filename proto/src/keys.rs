@@ -1,4 +1,4 @@
-//! Every Zenoh key expression of the cluster (SPEC §6), each built by one function here.
+//! Every Zenoh key expression of the cluster (docs/wire.md), each built by one function here.
 //!
 //! Layout, under the prefix `socialstar/<run>`:
 //!

@@ -63,7 +63,7 @@ pub mod messages;
 
 pub use codec::{
     decode, encode, encode_into, peek_kind, DecodeError, Message, DECODE_REASONS, HEADER_LEN, MAGIC, MAX_PAYLOAD,
-    SCHEMA_VERSION,
+    MESSAGE_KINDS, SCHEMA_VERSION,
 };
 pub use eval::{
     decode_eval_reply, decode_eval_request, encode_eval_reply, EvalLimits, EvalReply, EvalRequest,

@@ -1,4 +1,4 @@
-//! The binary messages (SPEC §6). They travel framed by [`crate::encode`] / [`crate::decode`];
+//! The binary messages (docs/wire.md). They travel framed by [`crate::encode`] / [`crate::decode`];
 //! every one implements [`crate::Message`].
 
 use serde::{Deserialize, Serialize};

@@ -5,7 +5,7 @@ use proptest::prelude::*;
 use socialstar_proto::{
     decode, encode, encode_into, DecodeError, EpisodeSummary, Message, PriorityUpdate, SampleReply, SampleRequest,
     StreamDemand, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind, DECODE_REASONS, HEADER_LEN,
-    SCHEMA_VERSION,
+    MESSAGE_KINDS, SCHEMA_VERSION,
 };
 use socialstar_sim::env::{JointState, Outcome};
 
@@ -164,6 +164,8 @@ proptest! {
             check_reason(decode::<Weights>(b))?;
             check_reason(decode::<SampleRequest>(b))?;
             check_reason(decode::<SampleReply>(b))?;
+            check_reason(decode::<PriorityUpdate>(b))?;
+            check_reason(decode::<StreamDemand>(b))?;
         }
     }
 
@@ -316,6 +318,14 @@ fn garbage_payload_is_malformed() {
     assert_eq!(bytes[last_item_terminated], 1);
     bytes[last_item_terminated] = 2;
     assert_eq!(reason(decode::<TransitionBatch>(&bytes)), "malformed");
+}
+
+#[test]
+fn the_kind_bytes_are_one_to_seven_and_random_frames_test_them_all() {
+    let mut kinds = MESSAGE_KINDS.to_vec();
+    kinds.sort_unstable();
+    // `random_bytes_never_panic` frames kinds 1..=7: a new message must widen it too.
+    assert_eq!(kinds, (1..=7).collect::<Vec<u8>>());
 }
 
 #[test]

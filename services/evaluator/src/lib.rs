@@ -99,7 +99,7 @@ impl EvaluatorConfig {
     }
 }
 
-/// The evaluator's metrics (SPEC §7).
+/// The evaluator's metrics (docs/prometheus.md).
 #[derive(Clone)]
 pub struct EvaluatorMetrics {
     pub requests: IntCounterVec,

@@ -109,7 +109,7 @@ pub struct LearnerConfig {
     pub git_commit: Option<String>,
 }
 
-/// The learner's metrics (SPEC §7).
+/// The learner's metrics (docs/prometheus.md).
 #[derive(Clone)]
 pub struct LearnerMetrics {
     pub updates: IntCounter,

@@ -105,7 +105,7 @@ pub struct ReplayConfig {
     pub settings: ReplaySettings,
 }
 
-/// The replay's metrics (SPEC §7).
+/// The replay's metrics (docs/prometheus.md).
 #[derive(Clone)]
 pub struct ReplayMetrics {
     pub size: IntGauge,

@@ -1,4 +1,4 @@
-//! Reading `train_log.csv` (SPEC §4: wall_s, env_steps, episodes, updates, epsilon, loss,
+//! Reading `train_log.csv` (docs/cli.md: wall_s, env_steps, episodes, updates, epsilon, loss,
 //! success_rate, collision_rate, timeout_rate, mean_return, weights_version) for the reward
 //! curve (the paper's Fig. 4). Only the columns a figure needs are read; the others may be
 //! absent or added later.

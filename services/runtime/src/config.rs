@@ -13,8 +13,7 @@ use serde::de::DeserializeOwned;
 /// With `path`, reads and parses that file; without, parses `embedded_default` (the text of
 /// the shipped default config, usually `include_str!`-ed), which errors name `source_name`.
 /// Empty text gives `T::default()`. Fields missing from the text take their defaults when `T`
-/// uses `#[serde(default)]`; with `#[serde(deny_unknown_fields)]` a misspelt key is an error
-/// (STYLE.md habit 5).
+/// uses `#[serde(default)]`; with `#[serde(deny_unknown_fields)]` a misspelt key is an error.
 ///
 /// Errors name the file and carry toml's message, which names the key, its line and what was
 /// expected. Never panics on bad input.

@@ -22,7 +22,7 @@ use prometheus::{Encoder as _, IntCounterVec, Opts, Registry, TextEncoder};
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
 
-/// Name of the counter of dropped messages (SPEC §7).
+/// Name of the counter of dropped messages (docs/prometheus.md).
 pub const REJECTED_MESSAGES: &str = "socialstar_rejected_messages_total";
 
 /// How long open connections get to finish once shutdown is asked for.
@@ -38,7 +38,7 @@ pub fn register<C: Collector + Clone + 'static>(registry: &Registry, collector: 
     Ok(collector)
 }
 
-/// Creates and registers `socialstar_rejected_messages_total{kind,reason}` (SPEC §7): messages
+/// Creates and registers `socialstar_rejected_messages_total{kind,reason}` (docs/prometheus.md): messages
 /// dropped because they did not decode, carried another version or failed their checksum.
 ///
 /// `kind` **must be bounded**: the key's kind as `socialstar-proto` names it (`transitions`,

@@ -108,7 +108,7 @@ fn insert(config: &mut Config, key: &str, value: &str) -> anyhow::Result<()> {
 /// Builds the zenoh config: zenoh defaults, then `--zenoh-config`, then the flags.
 ///
 /// Multicast scouting is disabled when `--connect` is given or with `--no-multicast-scouting`
-/// (SPEC §4): a service told where to connect must not also wander off to whatever answers on
+/// (docs/cli.md): a service told where to connect must not also wander off to whatever answers on
 /// the LAN. Bad endpoints are refused with an error that quotes them.
 pub fn zenoh_config(args: &ZenohArgs) -> anyhow::Result<Config> {
     let mut config = match &args.zenoh_config {

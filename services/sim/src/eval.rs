@@ -1,5 +1,5 @@
 //! Running episodes and summarising them: the per-episode record, the trajectory kept for
-//! figures, and metrics.json (SPEC §5). A figure with no defined value is `None` (JSON `null`),
+//! figures, and metrics.json (docs/metrics.md). A figure with no defined value is `None` (JSON `null`),
 //! never NaN or a made-up 0.
 
 use crate::env::{Env, EnvError, Outcome};
@@ -214,7 +214,7 @@ impl MeanStd {
     }
 }
 
-/// metrics.json (SPEC §5).
+/// metrics.json (docs/metrics.md).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Metrics {
     pub scenario: String,

@@ -1,4 +1,4 @@
-//! Scenario files (SPEC §3): the TOML schema, its validation, the two CrowdNav generators and the
+//! Scenario files (docs/scenarios.md): the TOML schema, its validation, the two CrowdNav generators and the
 //! shipped scenarios built into the binary.
 //!
 //! Parsing is strict: an unknown key is an error that names it, and every error names the file.

@@ -88,7 +88,7 @@ fn same_seed_same_trajectory_and_other_seeds_differ() {
 
 #[test]
 fn the_invisible_robot_does_not_change_the_crowd() {
-    // Two policies on the same seed meet the same crowd (SPEC §2).
+    // Two policies on the same seed meet the same crowd (docs/model.md).
     let scenario = Scenario::load("circle_crossing").unwrap();
     let mut env = Env::new(scenario, EnvConfig::default()).unwrap();
     let mut follow = AStarFollow;

@@ -110,7 +110,7 @@ pub struct WorkerConfig {
     pub settings: WorkerSettings,
 }
 
-/// The worker's Prometheus metrics (SPEC §7).
+/// The worker's Prometheus metrics (docs/prometheus.md).
 #[derive(Clone)]
 pub struct WorkerMetrics {
     pub env_steps: IntCounter,

@@ -10,8 +10,7 @@ use std::error::Error;
 /// One decision of [`episode`]: the environment before the step, the observation the policy
 /// chose on, the chosen action (index and action), and the per-step discount its lookahead
 /// scored with.
-// Each example reads the fields it needs, not all of them.
-#[allow(dead_code)]
+#[allow(dead_code, reason = "each example reads the fields it needs, not all of them")]
 pub struct Decision<'a> {
     pub env: &'a Env,
     pub obs: &'a Observation,

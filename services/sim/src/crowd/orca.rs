@@ -243,7 +243,10 @@ impl Orca {
     /// RVO2's `computeNeighbors` + `computeNewVelocity` for one agent. Neighbours are `a` then
     /// `b`, with `a[skip]` left out, and `self.positions` holds their positions; `slot` is where
     /// the agent keeps its neighbour order between plans (with `skip` the same).
-    #[allow(clippy::too_many_arguments)]
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the crowd comes as two slices around the planning agent, so that no step copies it"
+    )]
     fn plan_one(
         &mut self,
         me: &Agent,

@@ -258,7 +258,7 @@ impl Env {
             spec.crowd.robot_visible,
         );
         let start = Vec2::new(spec.robot.start[0], spec.robot.start[1]);
-        // A start inside an inflated cell snaps to the nearest free cell (SPEC §2).
+        // A start inside an inflated cell snaps to the nearest free cell (docs/model.md).
         let grid = self.world.field.grid();
         let start = match grid.cell_of(start) {
             Some(c) if !grid.is_occupied(c) => start,

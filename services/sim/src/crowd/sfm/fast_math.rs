@@ -8,7 +8,7 @@ pub(super) const MAX_EXPONENT: f64 = 30.0;
 
 /// atan(a) / a on a² ∈ [0, 1]: Chebyshev fit of degree 10 in a², highest power first.
 /// |a·P(a²) − atan(a)| < 2.4e-10 on [0, 1] (fitted and checked with mpmath; see the tests).
-#[allow(clippy::excessive_precision)]
+#[allow(clippy::excessive_precision, reason = "the fitted coefficients are kept as the fit printed them")]
 const ATAN_POLY: [f64; 11] = [
     0.001_057_607_438_057_242_1,
     -0.007_030_669_470_424_213,
@@ -47,7 +47,7 @@ fn atan_unit(a: f64) -> f64 {
 /// The angle between the vector (x, y) with y ≥ 0 and the x axis, in [0, π]: `y.atan2(x)` to
 /// within 3e-10 rad at less than half the cost (a polynomial instead of libm's `atan2`).
 #[inline(always)]
-#[allow(clippy::neg_cmp_op_on_partial_ord)]
+#[allow(clippy::neg_cmp_op_on_partial_ord, reason = "`!(a > b)` is also true for NaN, on purpose")]
 pub(super) fn abs_atan2(y: f64, x: f64) -> f64 {
     let ax = x.abs();
     let (lo, hi) = if y > ax { (ax, y) } else { (y, ax) };
@@ -84,10 +84,10 @@ pub(super) fn abs_atan2_lane(y: f64, x: f64) -> f64 {
 }
 
 /// ln 2 with the low 32 bits zero, so `k · LN2_HI` is exact for the k of `exp`.
-#[allow(clippy::excessive_precision)]
+#[allow(clippy::excessive_precision, reason = "the fitted coefficients are kept as the fit printed them")]
 const LN2_HI: f64 = 0.693_147_180_369_123_8;
 /// ln 2 − [`LN2_HI`].
-#[allow(clippy::excessive_precision)]
+#[allow(clippy::excessive_precision, reason = "the fitted coefficients are kept as the fit printed them")]
 const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
 /// 1.5·2^52: adding it rounds to an integer.
 const ROUND: f64 = 6_755_399_441_055_744.0;
@@ -117,7 +117,7 @@ fn exp_reduced(x: f64) -> (f64, f64) {
 /// `x.exp()` to within 1e-13 relative (tested), cheaper than libm's, which also handles `errno`.
 /// 0 for NaN and x < −700; x is capped at 700.
 #[inline(always)]
-#[allow(clippy::neg_cmp_op_on_partial_ord)]
+#[allow(clippy::neg_cmp_op_on_partial_ord, reason = "`!(a > b)` is also true for NaN, on purpose")]
 pub(super) fn fast_exp(x: f64) -> f64 {
     // Also true for NaN.
     if !(x > -700.0) {

@@ -210,7 +210,11 @@ fn pairs_impl(k: &Derived, a: &AgentLanes, l: &mut PairLanes, n: usize) -> usize
 
 /// The pair kernel on slices (each its own argument, so the compiler knows they do not overlap).
 #[inline(always)]
-#[allow(clippy::too_many_arguments, clippy::neg_cmp_op_on_partial_ord)]
+#[allow(
+    clippy::too_many_arguments,
+    clippy::neg_cmp_op_on_partial_ord,
+    reason = "each slice is its own argument so the compiler knows they do not overlap; `!(a > b)` also catches NaN"
+)]
 fn pair_kernel(
     k: &Derived,
     px: &[f64],
@@ -361,7 +365,11 @@ fn obstacles_impl(k: &Derived, polys: &[Polygon], l: &mut AgentLanes) -> usize {
 /// number of lanes exactly on this polygon's boundary. Without `CROSSING` no lane may lie in
 /// the polygon's bounding box (there the parity is not counted anyway).
 #[inline(always)]
-#[allow(clippy::too_many_arguments, clippy::neg_cmp_op_on_partial_ord)]
+#[allow(
+    clippy::too_many_arguments,
+    clippy::neg_cmp_op_on_partial_ord,
+    reason = "each slice is its own argument so the compiler knows they do not overlap; `!(a > b)` also catches NaN"
+)]
 fn polygon_kernel<const CROSSING: bool>(
     k: &Derived,
     poly: &Polygon,
@@ -456,7 +464,10 @@ fn integrate_impl(l: &mut AgentLanes, dt: f64) {
 }
 
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "each slice is its own argument so the compiler knows they do not overlap"
+)]
 fn integrate_kernel(
     px: &mut [f64],
     py: &mut [f64],
