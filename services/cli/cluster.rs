@@ -127,16 +127,17 @@ pub fn run(service: Service) -> Result<()> {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = socialstar_replay::ReplayMetrics::register(&registry)?;
                 let (session, _m) = process("replay", &a.service).start(&a.service.zenoh).await?;
-                socialstar_replay::run(cfg.replay(&a.service.run), session, metrics, shutdown).await
+                let rc = cfg.replay(&a.service.run, service_id(&a.service, &session));
+                socialstar_replay::run(rc, session, metrics, shutdown).await
             }
             Service::Learner(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
-                let mut lc = cfg.learner(&a.service.run);
+                let metrics = socialstar_learner::LearnerMetrics::register(&registry)?;
+                let (session, _m) = process("learner", &a.service).start(&a.service.zenoh).await?;
+                let mut lc = cfg.learner(&a.service.run, service_id(&a.service, &session));
                 if let Some(dir) = &a.checkpoint_dir {
                     lc.settings.checkpoint_dir = dir.clone();
                 }
-                let metrics = socialstar_learner::LearnerMetrics::register(&registry)?;
-                let (session, _m) = process("learner", &a.service).start(&a.service.zenoh).await?;
                 socialstar_learner::run(lc, session, metrics, shutdown).await
             }
             Service::Worker(a) => {
@@ -155,7 +156,8 @@ pub fn run(service: Service) -> Result<()> {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = socialstar_evaluator::EvaluatorMetrics::register(&registry)?;
                 let (session, _m) = process("evaluator", &a.service).start(&a.service.zenoh).await?;
-                socialstar_evaluator::run(cfg.evaluator(&a.service.run), session, metrics, shutdown).await
+                let ec = cfg.evaluator(&a.service.run, service_id(&a.service, &session));
+                socialstar_evaluator::run(ec, session, metrics, shutdown).await
             }
         }
     })

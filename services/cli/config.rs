@@ -49,17 +49,18 @@ impl Config {
 
     /// The replay's config: its capacity is the agent's `dqn.replay_capacity` (the one key for
     /// it), and it serves nothing before the learner's `train.warmup` transitions.
-    pub fn replay(&self, run: &str) -> socialstar_replay::ReplayConfig {
+    pub fn replay(&self, run: &str, id: String) -> socialstar_replay::ReplayConfig {
         let mut settings = self.cluster.replay.clone();
         settings.capacity = self.agent.dqn.replay_capacity;
         settings.min_size = settings.min_size.max(self.agent.train.warmup);
-        socialstar_replay::ReplayConfig { run: run.to_owned(), settings }
+        socialstar_replay::ReplayConfig { run: run.to_owned(), id, settings }
     }
 
     /// The learner's config, recording this build's commit in its checkpoints.
-    pub fn learner(&self, run: &str) -> socialstar_learner::LearnerConfig {
+    pub fn learner(&self, run: &str, id: String) -> socialstar_learner::LearnerConfig {
         socialstar_learner::LearnerConfig {
             run: run.to_owned(),
+            id,
             env: self.env,
             agent: self.agent.clone(),
             settings: self.cluster.learner.clone(),
@@ -80,9 +81,10 @@ impl Config {
     }
 
     /// The evaluator's config.
-    pub fn evaluator(&self, run: &str) -> socialstar_evaluator::EvaluatorConfig {
+    pub fn evaluator(&self, run: &str, id: String) -> socialstar_evaluator::EvaluatorConfig {
         socialstar_evaluator::EvaluatorConfig {
             run: run.to_owned(),
+            id,
             env: self.env,
             agent: self.agent.clone(),
             settings: self.cluster.evaluator.clone(),
@@ -201,11 +203,11 @@ mod tests {
         assert!(format!("{err:#}").contains("capacity"), "{err:#}");
         let cfg =
             Config::parse("[agent.dqn]\nreplay_capacity = 1234\n[agent.train]\nwarmup = 2000\n", "c.toml").unwrap();
-        let replay = cfg.replay("r1");
+        let replay = cfg.replay("r1", "replay".into());
         assert_eq!((replay.run.as_str(), replay.settings.capacity, replay.settings.min_size), ("r1", 1234, 2000));
-        assert_eq!(cfg.learner("r1").git_commit, git_commit());
+        assert_eq!(cfg.learner("r1", "l1".into()).git_commit, git_commit());
         assert_eq!(cfg.worker("r1", "w7".into()).id, "w7");
-        assert_eq!(cfg.evaluator("r1").settings, cfg.cluster.evaluator);
+        assert_eq!(cfg.evaluator("r1", "e1".into()).settings, cfg.cluster.evaluator);
     }
 
     #[test]

@@ -73,10 +73,10 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
 
     let session = socialstar_runtime::open_session(&peer).await?;
     let metrics = socialstar_replay::ReplayMetrics::register(&Registry::new())?;
-    tasks.spawn(socialstar_replay::run(cfg.replay(RUN), session, metrics, shutdown.clone()));
+    tasks.spawn(socialstar_replay::run(cfg.replay(RUN, "replay".into()), session, metrics, shutdown.clone()));
 
     let learner_metrics = socialstar_learner::LearnerMetrics::register(&Registry::new())?;
-    let mut lc = cfg.learner(RUN);
+    let mut lc = cfg.learner(RUN, "learner".into());
     lc.settings.checkpoint_dir = checkpoint_dir.clone();
     let session = socialstar_runtime::open_session(&peer).await?;
     tasks.spawn(socialstar_learner::run(lc, session, learner_metrics.clone(), shutdown.clone()));
@@ -88,7 +88,7 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     }
 
     // Training evaluates every 120 s into the run folder unless the configuration says otherwise.
-    let mut ec = cfg.evaluator(RUN);
+    let mut ec = cfg.evaluator(RUN, "evaluator".into());
     ec.settings.log_path.get_or_insert_with(|| out.join("eval_log.csv"));
     if ec.settings.periodic_every_s == 0.0 {
         ec.settings.periodic_every_s = 120.0;

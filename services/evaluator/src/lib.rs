@@ -87,6 +87,8 @@ impl Default for EvaluatorSettings {
 #[derive(Debug, Clone)]
 pub struct EvaluatorConfig {
     pub run: String,
+    /// This evaluator's name in its liveliness token.
+    pub id: String,
     pub env: EnvConfig,
     pub agent: AgentConfig,
     pub settings: EvaluatorSettings,
@@ -243,6 +245,7 @@ pub async fn run(
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
     keys::check_name("run", &cfg.run)?;
+    keys::check_name("id", &cfg.id)?;
     cfg.settings.validate().map_err(|m| anyhow::anyhow!("[cluster.evaluator]: {m}"))?;
     let versions: Versions = Arc::new(Mutex::new(Received::default()));
     let keep = cfg.settings.keep_versions;
@@ -272,7 +275,7 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("declaring the eval queryable: {e}"))?;
     let _token = session
         .liveliness()
-        .declare_token(keys::alive(&cfg.run, "evaluator", &session.zid().to_string()))
+        .declare_token(keys::alive(&cfg.run, "evaluator", &cfg.id))
         .await
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
     tracing::info!(run = %cfg.run, "evaluator started");
@@ -365,6 +368,7 @@ mod tests {
     fn config() -> EvaluatorConfig {
         EvaluatorConfig {
             run: "test".into(),
+            id: "evaluator".into(),
             env: EnvConfig::default(),
             agent: AgentConfig::default(),
             settings: EvaluatorSettings::default(),

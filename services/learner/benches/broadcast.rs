@@ -99,7 +99,7 @@ async fn main() -> Result<()> {
     let replay = ReplaySettings { min_size: agent.train.warmup, ..ReplaySettings::default() };
     let metrics = ReplayMetrics::register(&Registry::new())?;
     tasks.spawn(socialstar_replay::run(
-        ReplayConfig { run: RUN.into(), settings: replay },
+        ReplayConfig { run: RUN.into(), id: "replay".into(), settings: replay },
         socialstar_runtime::open_session(&peer).await?,
         metrics,
         shutdown.clone(),
@@ -109,7 +109,8 @@ async fn main() -> Result<()> {
     let learner_metrics = LearnerMetrics::register(&Registry::new())?;
     let settings =
         LearnerSettings { checkpoint_dir: checkpoints.path().into(), checkpoint_every: 0, ..Default::default() };
-    let lc = LearnerConfig { run: RUN.into(), env, agent: agent.clone(), settings, git_commit: None };
+    let lc =
+        LearnerConfig { run: RUN.into(), id: "learner".into(), env, agent: agent.clone(), settings, git_commit: None };
     tasks.spawn(socialstar_learner::run(
         lc,
         socialstar_runtime::open_session(&peer).await?,

@@ -103,6 +103,8 @@ pub enum Sampling {
 #[derive(Debug, Clone)]
 pub struct LearnerConfig {
     pub run: String,
+    /// This learner's name: its liveliness token, and the key a replay streams its batches to.
+    pub id: String,
     pub env: EnvConfig,
     pub agent: AgentConfig,
     pub settings: LearnerSettings,
@@ -165,6 +167,7 @@ pub async fn run(
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
     keys::check_name("run", &cfg.run)?;
+    keys::check_name("id", &cfg.id)?;
     cfg.settings.validate().map_err(|m| anyhow::anyhow!("[cluster.learner]: {m}"))?;
     cfg.agent.validate().map_err(|m| anyhow::anyhow!("[agent]: {m}"))?;
     let policy_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_policy(&cfg.run)).await?;
@@ -172,7 +175,7 @@ pub async fn run(
     let average_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_average(&cfg.run)).await?;
     let _token = session
         .liveliness()
-        .declare_token(keys::alive(&cfg.run, "learner", &session.zid().to_string()))
+        .declare_token(keys::alive(&cfg.run, "learner", &cfg.id))
         .await
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
     let (tx, rx) = tokio::sync::mpsc::channel::<SampleReply>(cfg.settings.prefetch);
@@ -183,7 +186,7 @@ pub async fn run(
     let mut prefetchers = Vec::new();
     // Stream serving: the subscriber queues what the replay pushes; `wanted` (batches asked
     // for since start) rises by one per batch taken, so `prefetch` stay in flight.
-    let learner_id = session.zid().to_string();
+    let learner_id = cfg.id.clone();
     let wanted = Arc::new(AtomicU64::new(cfg.settings.prefetch as u64));
     let demand_pub = socialstar_runtime::reliable_publisher(&session, keys::replay_demand(&cfg.run)).await?;
     let priorities_pub = socialstar_runtime::reliable_publisher(&session, keys::replay_priorities(&cfg.run)).await?;
@@ -204,7 +207,6 @@ pub async fn run(
             None
         }
         Sampling::Stream => {
-            keys::check_name("learner id", &learner_id)?;
             let (queue, rejected) = (tx.clone(), metrics.rejected.clone());
             let sub = session
                 .declare_subscriber(keys::replay_stream(&cfg.run, &learner_id))

@@ -49,7 +49,7 @@ async fn train(sampling: Sampling, prioritized: bool) -> anyhow::Result<ReplayMe
     let replay_metrics = ReplayMetrics::register(&Registry::new())?;
     let settings = ReplaySettings { min_size: 128, prioritized, ..ReplaySettings::default() };
     let replay = tokio::spawn(socialstar_replay::run(
-        ReplayConfig { run: RUN.into(), settings },
+        ReplayConfig { run: RUN.into(), id: "replay".into(), settings },
         replay_session,
         replay_metrics.clone(),
         shutdown.clone(),
@@ -62,6 +62,7 @@ async fn train(sampling: Sampling, prioritized: bool) -> anyhow::Result<ReplayMe
     let learner_metrics = LearnerMetrics::register(&Registry::new())?;
     let lc = LearnerConfig {
         run: RUN.into(),
+        id: "learner".into(),
         env,
         agent,
         settings: LearnerSettings {

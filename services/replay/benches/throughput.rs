@@ -52,7 +52,7 @@ async fn measure(via_router: bool, seconds: f64) -> anyhow::Result<f64> {
     let (trigger, shutdown) = shutdown_channel();
     let settings = ReplaySettings { capacity: 200_000, ..ReplaySettings::default() };
     let replay = tokio::spawn(socialstar_replay::run(
-        ReplayConfig { run: "bench".into(), settings },
+        ReplayConfig { run: "bench".into(), id: "replay".into(), settings },
         replay_session,
         metrics.clone(),
         shutdown,

@@ -102,6 +102,8 @@ impl ReplaySettings {
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReplayConfig {
     pub run: String,
+    /// This replay's name in its liveliness token.
+    pub id: String,
     pub settings: ReplaySettings,
 }
 
@@ -150,9 +152,10 @@ pub async fn run(
     metrics: ReplayMetrics,
     mut shutdown: ShutdownListener,
 ) -> Result<()> {
-    let ReplayConfig { run, settings } = cfg;
+    let ReplayConfig { run, id, settings } = cfg;
     let run = run.as_str();
     keys::check_name("run", run)?;
+    keys::check_name("id", &id)?;
     settings.validate().map_err(|m| anyhow::anyhow!("[cluster.replay]: {m}"))?;
     const SEED: u64 = 0x002e_91a7;
     let memory = match &settings.snapshot {
@@ -236,7 +239,7 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("declaring the sample queryable: {e}"))?;
     let _token = session
         .liveliness()
-        .declare_token(keys::alive(run, "replay", &session.zid().to_string()))
+        .declare_token(keys::alive(run, "replay", &id))
         .await
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
     tracing::info!(run, capacity = settings.capacity, prioritized = settings.prioritized, "replay started");
