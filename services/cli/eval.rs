@@ -73,7 +73,7 @@ pub fn run(args: EvalArgs) -> Result<()> {
         (None, None) => bail!("give --scenario or --family"),
     };
     let name = scenario.spec.name.clone();
-    let out = args.out.unwrap_or_else(|| PathBuf::from(format!("runs/eval/{name}-{}", args.policy)));
+    let out = args.out.unwrap_or_else(|| PathBuf::from(format!("runs/eval/{}-{}", path_safe(&name), args.policy)));
     let metrics = Metrics::summarize(&name, &args.policy, args.seed, &records);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let metrics_path = out.join("metrics.json");
@@ -105,4 +105,27 @@ pub fn run(args: EvalArgs) -> Result<()> {
         svg.display()
     );
     Ok(())
+}
+
+/// `name` as one folder name: a scenario file's `name` may hold `/`, `..` or anything, and the
+/// default output folder must stay under runs/eval/.
+fn path_safe(name: &str) -> String {
+    let safe: String =
+        name.chars().map(|c| if c.is_ascii_alphanumeric() || matches!(c, '_' | '-' | '.') { c } else { '_' }).collect();
+    if safe.chars().all(|c| c == '.') {
+        "scenario".into()
+    } else {
+        safe
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_scenario_name_cannot_leave_the_output_folder() {
+        assert_eq!(super::path_safe("paper_s1"), "paper_s1");
+        assert_eq!(super::path_safe("../../etc/x y"), ".._.._etc_x_y");
+        assert_eq!(super::path_safe(".."), "scenario");
+        assert_eq!(super::path_safe(""), "scenario");
+    }
 }

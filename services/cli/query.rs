@@ -82,8 +82,10 @@ pub fn run(args: QueryArgs) -> Result<()> {
         Ok(text)
     })?;
     println!("{reply}");
-    if reply.contains("\"error\"") && !reply.contains("\"scenario\"") {
-        bail!("the evaluator refused the query");
+    // The reply's shape, not a substring of it, says whether it is an error.
+    match serde_json::from_str::<socialstar_proto::EvalReply>(&reply) {
+        Ok(socialstar_proto::EvalReply::Ok(_)) => Ok(()),
+        Ok(socialstar_proto::EvalReply::Error { error }) => bail!("the evaluator refused the query: {error}"),
+        Err(e) => bail!("the evaluator's reply is not metrics.json nor an error ({e})"),
     }
-    Ok(())
 }
