@@ -42,7 +42,8 @@ start() {
   [ -x "$BIN" ] || cargo build --release
   spawn router router --listen "$ROUTER" --metrics 127.0.0.1:9100
   sleep 1
-  local common=(--connect "$ROUTER" "${config[@]}")
+  # Clients of the router: a peer would also listen, on every interface.
+  local common=(--connect "$ROUTER" --mode client "${config[@]}")
   spawn replay replay "${common[@]}" --id replay --metrics 127.0.0.1:9101
   spawn learner learner "${common[@]}" --id learner --metrics 127.0.0.1:9102 --checkpoint-dir "$RUN_DIR/checkpoints"
   spawn evaluator evaluator "${common[@]}" --id evaluator --metrics 127.0.0.1:9103

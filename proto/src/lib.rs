@@ -72,6 +72,6 @@ pub use eval::{
 pub use keys::{check_name, KeyError};
 pub use messages::{
     unix_ns_now, EpisodeSummary, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Transition, TransitionBatch,
-    TransitionItem, Weights, WeightsKind,
+    TransitionItem, Weights, WeightsKind, MAX_DT, MAX_HUMANS, MAX_REWARD_ABS, MAX_STATE_ABS,
 };
 pub use socialstar_sim::env::{JointState, Outcome};

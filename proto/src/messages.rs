@@ -20,7 +20,35 @@ pub struct Transition {
     pub dt: f32,
 }
 
+/// The largest magnitude of a state number on the wire: distances in m, speeds in m/s and
+/// angles in rad never come near it, while a value past it would swamp the network's inputs.
+pub const MAX_STATE_ABS: f32 = 1e4;
+/// The largest magnitude of a transition's reward (unscaled, n-step and Monte-Carlo returns
+/// included: with the shipped rewards they stay below 10⁵). Past it the squared TD error of
+/// one sample overflows the loss.
+pub const MAX_REWARD_ABS: f32 = 1e6;
+/// The longest Δt of a transition (s): n decision steps of an n-step transition.
+pub const MAX_DT: f32 = 60.0;
+/// The most pedestrians a state may carry.
+pub const MAX_HUMANS: usize = 64;
+
 impl Transition {
+    /// Whether every number is finite and within the wire's bounds ([`MAX_STATE_ABS`],
+    /// [`MAX_REWARD_ABS`], 0 < Δt ≤ [`MAX_DT`]) and the crowd fits [`MAX_HUMANS`]. The replay
+    /// stores only such transitions, so no one message can overflow the learner's loss.
+    pub fn is_plausible(&self) -> bool {
+        let bounded = |x: &f32| x.is_finite() && x.abs() <= MAX_STATE_ABS;
+        let state = |s: &JointState| {
+            s.robot.iter().all(bounded) && s.humans.len() <= MAX_HUMANS && s.humans.iter().flatten().all(bounded)
+        };
+        state(&self.state)
+            && state(&self.next_state)
+            && self.reward.is_finite()
+            && self.reward.abs() <= MAX_REWARD_ABS
+            && self.dt > 0.0
+            && self.dt <= MAX_DT
+    }
+
     /// The discount the TD target applies to V̂(J_{t+1}): 0 when the episode ended (a timeout
     /// counts as an end only if `timeout_terminal`), else γ^Δt.
     pub fn discount(&self, gamma: f64, timeout_terminal: bool) -> f32 {

@@ -211,6 +211,13 @@ mod tests {
     }
 
     #[test]
+    fn zenoh_takes_in_the_largest_frame_proto_accepts_and_not_much_more() {
+        let frame = socialstar_proto::MAX_PAYLOAD + socialstar_proto::HEADER_LEN;
+        let limit = socialstar_runtime::MAX_MESSAGE_BYTES;
+        assert!((frame..=frame + 4096).contains(&limit), "limit {limit} for frames of up to {frame} bytes");
+    }
+
+    #[test]
     fn replay_settings_are_checked() {
         let err = Config::parse("[cluster.replay]\nprioritized = true\npriority_alpha = 2.0\n", "y.toml").unwrap_err();
         let msg = format!("{err:#}");

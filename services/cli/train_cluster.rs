@@ -18,6 +18,18 @@ struct Progress {
     env_steps: u64,
 }
 
+/// The Zenoh flags of a service of the in-process cluster: a client of its loopback router, so
+/// that nothing but the router listens, and only on loopback (a peer would listen on every
+/// interface).
+fn member_zenoh(router: &str) -> ZenohArgs {
+    ZenohArgs {
+        connect: vec![router.to_owned()],
+        mode: Some(Mode::Client),
+        no_multicast_scouting: true,
+        ..ZenohArgs::default()
+    }
+}
+
 /// Runs the cluster until `agent.train.episodes` episodes (or the wall-time limit); returns
 /// the learner's final checkpoint.
 pub fn run(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMut(&LogRow)) -> Result<PathBuf> {
@@ -41,7 +53,7 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
         .into_iter()
         .next()
         .context("the in-process router listens nowhere")?;
-    let peer = ZenohArgs { connect: vec![endpoint.clone()], no_multicast_scouting: true, ..ZenohArgs::default() };
+    let peer = member_zenoh(&endpoint);
     tracing::info!(%endpoint, workers, "in-process cluster");
     // The orchestrator: episode summaries drive the progress bar, the log and the stop. It
     // subscribes before any worker starts, so that no early episode goes uncounted.
@@ -154,4 +166,18 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     stop_router.trigger();
     router.await.context("the router panicked")??;
     Ok(socialstar_agent::checkpoint::latest(&checkpoint_dir))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_in_process_services_listen_nowhere() {
+        let zenoh = member_zenoh("tcp/127.0.0.1:7447");
+        assert_eq!(zenoh.mode, Some(Mode::Client), "a peer listens on every interface");
+        assert!(zenoh.listen.is_empty() && zenoh.no_multicast_scouting);
+        let config = socialstar_runtime::zenoh_config(&zenoh).unwrap();
+        assert_eq!(config.get_json("mode").unwrap(), "\"client\"");
+    }
 }

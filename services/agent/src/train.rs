@@ -427,10 +427,14 @@ pub fn train(
                 while update_credit >= 1.0 {
                     update_credit -= 1.0;
                     replay.sample(cfg.dqn.batch_size, &mut sample_rng, &mut batch);
-                    let loss = learner.update(&batch)? as f64;
-                    if !loss.is_finite() {
-                        return Err(TrainError::Diverged { updates: learner.updates() });
-                    }
+                    // This loop makes its own transitions: a non-finite one means divergence.
+                    let loss = match learner.update(&batch) {
+                        Ok(loss) => loss as f64,
+                        Err(FastNetError::NonFinite { .. }) => {
+                            return Err(TrainError::Diverged { updates: learner.updates() })
+                        }
+                        Err(e) => return Err(e.into()),
+                    };
                     loss_avg = if learner.updates() == 1 { loss } else { 0.99 * loss_avg + 0.01 * loss };
                     if learner.updates() % t.policy_sync.max(1) == 0 {
                         policy.set_weights(learner.online());

@@ -6,7 +6,7 @@ use candle_core::{Device, Tensor};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use socialstar_agent::dqn::{DqnConfig, Learner, Loss, Network};
-use socialstar_agent::fastnet::{FastNet, FastTrainer, TrainerConfig, Workspace};
+use socialstar_agent::fastnet::{FastNet, FastNetError, FastTrainer, TrainerConfig, Workspace};
 use socialstar_agent::features::StateBatch;
 use socialstar_agent::model::NetworkConfig;
 use socialstar_agent::replay::TransitionBatch;
@@ -132,6 +132,26 @@ fn malformed_batch_is_an_error() {
     let mut batch = states(3, 7, 1.0, &mut ChaCha8Rng::seed_from_u64(1));
     batch.mask.pop();
     assert!(fast.forward(&batch, &mut Workspace::new(), &mut Vec::new()).is_err());
+}
+
+#[test]
+fn a_non_finite_batch_is_refused_and_leaves_the_weights_as_they_were() {
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let net = Network::new(&NetworkConfig::default(), &Device::Cpu, 2).unwrap();
+    let mut trainer =
+        FastTrainer::new(FastNet::from_network(&net).unwrap(), TrainerConfig::from(&DqnConfig::default()));
+    let good = transitions(16, 7, &mut rng);
+    trainer.update(&good).unwrap();
+    let before = trainer.online().params().to_vec();
+    // Finite on the wire, but its squared TD error overflows f32: the loss is infinite.
+    let mut huge = transitions(16, 7, &mut rng);
+    huge.rewards[3] = 1e30;
+    let err = trainer.update(&huge).unwrap_err();
+    assert!(matches!(err, FastNetError::NonFinite { updates: 1, .. }), "{err}");
+    assert_eq!(trainer.online().params(), &before[..], "a refused update changed the weights");
+    assert_eq!(trainer.updates(), 1, "a refused update was counted");
+    // And the trainer goes on.
+    assert!(trainer.update(&good).unwrap().is_finite());
 }
 
 /// The candle loss of `Learner::update` on `batch`, built the same way.

@@ -16,7 +16,7 @@ use prometheus::{Counter, Gauge, Histogram, HistogramOpts, IntCounter, IntCounte
 use serde::{Deserialize, Serialize};
 use socialstar_agent::checkpoint::{self, CheckpointRecord};
 use socialstar_agent::dqn::Network;
-use socialstar_agent::fastnet::{FastNet, FastTrainer, TrainerConfig};
+use socialstar_agent::fastnet::{FastNet, FastNetError, FastTrainer, TrainerConfig};
 use socialstar_agent::replay::TransitionBatch;
 use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{
@@ -120,6 +120,8 @@ pub struct LearnerMetrics {
     pub weights_version: IntGauge,
     pub policy_lag: Histogram,
     pub batch_wait_seconds: Counter,
+    /// Batches whose loss or gradient was not finite: skipped, the weights untouched.
+    pub skipped_batches: IntCounter,
     pub rejected: IntCounterVec,
 }
 
@@ -147,6 +149,10 @@ impl LearnerMetrics {
                 "socialstar_learner_batch_wait_seconds_total",
                 "Time the update thread waited for a batch",
             )?,
+            skipped_batches: IntCounter::new(
+                "socialstar_learner_skipped_batches_total",
+                "Batches skipped because their loss or gradient was not finite",
+            )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
         };
         registry.register(Box::new(m.updates.clone()))?;
@@ -155,6 +161,7 @@ impl LearnerMetrics {
         registry.register(Box::new(m.weights_version.clone()))?;
         registry.register(Box::new(m.policy_lag.clone()))?;
         registry.register(Box::new(m.batch_wait_seconds.clone()))?;
+        registry.register(Box::new(m.skipped_batches.clone()))?;
         Ok(m)
     }
 }
@@ -419,13 +426,22 @@ fn train_loop(
             continue;
         }
         let t0 = Instant::now();
-        let loss = learner.update(&batch)?;
+        let loss = match learner.update(&batch) {
+            Ok(loss) => loss,
+            // The weights are untouched: count the batch and go on (a learner that stopped
+            // here would sample the same transitions again after every restart).
+            Err(e @ FastNetError::NonFinite { .. }) => {
+                metrics.skipped_batches.inc();
+                if metrics.skipped_batches.get().is_power_of_two() {
+                    tracing::warn!(error = %e, skipped = metrics.skipped_batches.get(), "skipping a batch");
+                }
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         metrics.update_seconds.observe(t0.elapsed().as_secs_f64());
         if prioritized {
             feedback(Feedback::Priorities(PriorityUpdate { ids, priorities: learner.td_errors().to_vec() }))?;
-        }
-        if !loss.is_finite() {
-            anyhow::bail!("training diverged: non-finite loss at update {}", learner.updates());
         }
         metrics.loss.set(loss as f64);
         metrics.updates.inc();

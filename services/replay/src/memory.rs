@@ -6,7 +6,7 @@ use crate::sumtree::SumTree;
 use crate::ReplaySettings;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use socialstar_proto::{self as proto, PriorityUpdate, SampleReply, Transition};
+use socialstar_proto::{PriorityUpdate, SampleReply, Transition};
 
 /// The memory: a ring of transitions with the policy version that acted, and the limiter's
 /// counters.
@@ -159,12 +159,7 @@ impl Memory {
 
 /// Whether every number of a transition is finite and its crowd fits the protocol's bounds.
 pub fn plausible(t: &Transition) -> bool {
-    let finite = |s: &proto::JointState| {
-        s.robot.iter().all(|x| x.is_finite())
-            && s.humans.len() <= 64
-            && s.humans.iter().flatten().all(|x| x.is_finite())
-    };
-    finite(&t.state) && finite(&t.next_state) && t.reward.is_finite() && t.dt.is_finite() && t.dt > 0.0
+    t.is_plausible()
 }
 
 #[cfg(test)]
@@ -257,5 +252,15 @@ pub(crate) mod tests {
         bad.state.robot[2] = f32::NAN;
         assert!(!plausible(&bad));
         assert!(plausible(&t(1.0)));
+        // Finite but huge: one such reward made the learner's MSE loss infinite for good.
+        let mut huge = t(1.0);
+        huge.reward = 1e30;
+        assert!(!plausible(&huge), "a reward of 1e30 passed");
+        let mut far = t(1.0);
+        far.next_state.humans = vec![[1e20, 0.0, 0.0, 0.0, 0.3]];
+        assert!(!plausible(&far), "a pedestrian 1e20 m away passed");
+        let mut long = t(1.0);
+        long.dt = 1e9;
+        assert!(!plausible(&long), "a Δt of 1e9 s passed");
     }
 }

@@ -34,7 +34,7 @@ pub use liveliness::count_liveliness;
 pub use metrics::{register, rejected_messages, serve_metrics, MetricsServer, REJECTED_MESSAGES};
 pub use net::{
     listening_endpoints, open_session, reliable_publisher, validate_endpoint, zenoh_config, Mode, ZenohArgs,
-    SUPPORTED_PROTOCOLS,
+    MAX_MESSAGE_BYTES, SUPPORTED_PROTOCOLS,
 };
 pub use priority::lower_thread_priority;
 pub use shutdown::{shutdown_channel, shutdown_signal, ShutdownListener, ShutdownTrigger};

@@ -101,6 +101,11 @@ fn json_string_array(items: &[String]) -> String {
     format!("[{}]", quoted.join(","))
 }
 
+/// The largest message a session reassembles: the largest frame `socialstar-proto` accepts
+/// (64 MiB of payload and its header; a test in the root package ties the two), where zenoh's
+/// default would take in 1 GiB from anyone before any size check of ours.
+pub const MAX_MESSAGE_BYTES: usize = (64 << 20) + 1024;
+
 fn insert(config: &mut Config, key: &str, value: &str) -> anyhow::Result<()> {
     config.insert_json5(key, value).map_err(|e| anyhow!("zenoh config: cannot set `{key}` to {value}: {e}"))
 }
@@ -128,6 +133,12 @@ pub fn zenoh_config(args: &ZenohArgs) -> anyhow::Result<Config> {
     }
     if !args.connect.is_empty() || args.no_multicast_scouting {
         insert(&mut config, "scouting/multicast/enabled", "false")?;
+    }
+    // A `--zenoh-config` file may lower the limit; nothing raises it past ours.
+    let key = "transport/link/rx/max_message_size";
+    let set: usize = config.get_json(key).ok().and_then(|v| v.parse().ok()).unwrap_or(usize::MAX);
+    if set > MAX_MESSAGE_BYTES {
+        insert(&mut config, key, &MAX_MESSAGE_BYTES.to_string())?;
     }
     Ok(config)
 }

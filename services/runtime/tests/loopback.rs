@@ -8,7 +8,7 @@ use std::time::Duration;
 use prometheus::{IntCounter, IntGauge, Registry};
 use socialstar_runtime::{
     count_liveliness, listening_endpoints, open_session, register, rejected_messages, reliable_publisher,
-    serve_metrics, shutdown_channel, ZenohArgs,
+    serve_metrics, shutdown_channel, ZenohArgs, MAX_MESSAGE_BYTES,
 };
 use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
@@ -190,4 +190,26 @@ async fn liveliness_count_follows_tokens_of_one_service() {
     // A session that goes away takes its tokens with it.
     timeout(T, b.close()).await.unwrap().unwrap();
     gauge_reaches(&gauge, 0, "b's session closed").await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_message_over_the_size_limit_is_dropped_before_it_is_reassembled() {
+    let a = timeout(T, open_session(&loopback_args(None))).await.unwrap().unwrap();
+    let endpoint = timeout(T, listening_endpoints(&a))
+        .await
+        .unwrap()
+        .into_iter()
+        .find(|e| e.starts_with("tcp/127.0.0.1:") && !e.ends_with(":0"))
+        .expect("a loopback port");
+    let b = timeout(T, open_session(&loopback_args(Some(endpoint)))).await.unwrap().unwrap();
+    let subscriber = timeout(T, a.declare_subscriber("socialstar/test/big")).await.unwrap().unwrap();
+    let publisher = timeout(T, reliable_publisher(&b, "socialstar/test/big")).await.unwrap().unwrap();
+    while !timeout(T, publisher.matching_status()).await.unwrap().unwrap().matching() {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    // Zenoh's default limit, 1 GiB, would let this one through.
+    timeout(T, publisher.put(vec![1u8; MAX_MESSAGE_BYTES + (1 << 20)])).await.unwrap().unwrap();
+    timeout(T, publisher.put(vec![2u8; 1 << 20])).await.unwrap().unwrap();
+    let first = timeout(T, subscriber.recv_async()).await.expect("the small message never came").unwrap();
+    assert_eq!(first.payload().len(), 1 << 20, "the oversized message was delivered");
 }

@@ -35,6 +35,10 @@ pub enum FastNetError {
     EmptyBatch,
     #[error("fastnet: transition batch part `{part}` has {found} entries, the batch has {expected} rewards")]
     BatchPart { part: &'static str, expected: usize, found: usize },
+    /// The batch's loss or gradient is not finite: the update was not applied, so the weights
+    /// and Adam's moments are as they were.
+    #[error("fastnet: non-finite loss ({loss}) or gradient norm ({grad_norm}) at update {updates}: update skipped")]
+    NonFinite { loss: f32, grad_norm: f64, updates: u64 },
     #[error("fastnet: poisoned weights lock")]
     PoisonedLock,
     /// Reading or writing the candle variables failed (a dtype or shape candle refused).

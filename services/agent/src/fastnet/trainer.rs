@@ -203,12 +203,14 @@ impl FastTrainer {
     /// clip, Adam); returns the loss. Resets the target every `cfg.target_update` updates.
     pub fn update(&mut self, batch: &TransitionBatch) -> Result<f32, FastNetError> {
         let loss = self.compute_gradients(batch)?;
-        if self.cfg.grad_clip > 0.0 {
-            let norm = self.grads.iter().map(|g| (*g as f64) * (*g as f64)).sum::<f64>().sqrt();
-            if norm > self.cfg.grad_clip && norm.is_finite() {
-                let s = (self.cfg.grad_clip / norm) as f32;
-                self.grads.iter_mut().for_each(|g| *g *= s);
-            }
+        let norm = self.grads.iter().map(|g| (*g as f64) * (*g as f64)).sum::<f64>().sqrt();
+        // One inf or NaN would reach every weight through Adam, for good: refuse the step.
+        if !(loss.is_finite() && norm.is_finite()) {
+            return Err(FastNetError::NonFinite { loss, grad_norm: norm, updates: self.updates });
+        }
+        if self.cfg.grad_clip > 0.0 && norm > self.cfg.grad_clip {
+            let s = (self.cfg.grad_clip / norm) as f32;
+            self.grads.iter_mut().for_each(|g| *g *= s);
         }
         self.adam_step();
         if let Some(avg) = self.averaged.as_mut() {
