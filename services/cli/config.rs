@@ -88,6 +88,7 @@ impl Config {
             env: self.env,
             agent: self.agent.clone(),
             settings: self.cluster.evaluator.clone(),
+            checkpoint_dir: self.cluster.learner.checkpoint_dir.clone(),
         }
     }
 

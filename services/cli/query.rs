@@ -33,7 +33,7 @@ enum What {
         episodes: usize,
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// A checkpoint path on the evaluator's machine.
+        /// A checkpoint of the run, by name: `latest`, or a kept `updates-N` (never a path).
         #[arg(long)]
         checkpoint: Option<String>,
         /// A weights version the evaluator holds.

@@ -101,6 +101,7 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
 
     // Training evaluates every 120 s into the run folder unless the configuration says otherwise.
     let mut ec = cfg.evaluator(RUN, "evaluator".into());
+    ec.checkpoint_dir = checkpoint_dir.clone();
     ec.settings.log_path.get_or_insert_with(|| out.join("eval_log.csv"));
     if ec.settings.periodic_every_s == 0.0 {
         ec.settings.periodic_every_s = 120.0;

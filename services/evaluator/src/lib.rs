@@ -18,6 +18,7 @@
 use anyhow::Result;
 use prometheus::{GaugeVec, IntCounterVec, Opts, Registry};
 use serde::{Deserialize, Serialize};
+use socialstar_agent::checkpoint;
 use socialstar_agent::registry;
 use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{self as proto, keys, EvalLimits, EvalReply, EvalRequest, Weights, WeightsKind};
@@ -92,6 +93,9 @@ pub struct EvaluatorConfig {
     pub env: EnvConfig,
     pub agent: AgentConfig,
     pub settings: EvaluatorSettings,
+    /// The learner's checkpoint folder: a query's `checkpoint` names a checkpoint in it (or in
+    /// its `kept/`), never a path.
+    pub checkpoint_dir: PathBuf,
 }
 
 impl EvaluatorConfig {
@@ -167,6 +171,19 @@ impl Received {
 
 type Versions = Arc<Mutex<Received>>;
 
+/// The checkpoint a query names: `latest`, or a kept one such as `updates-000100000`, in the
+/// learner's folder. A name is one key-level name (`proto::keys::check_name`: no `/`, not `..`),
+/// so a query cannot reach another file; and the answer does not say which files exist
+/// elsewhere.
+fn named_checkpoint(dir: &Path, name: &str) -> Result<PathBuf, String> {
+    keys::check_name("checkpoint", name).map_err(|e| format!("{e}: name a checkpoint of this run, not a path"))?;
+    let file = format!("{name}.safetensors");
+    [dir.join(&file), checkpoint::kept_dir(dir).join(&file)]
+        .into_iter()
+        .find(|p| p.is_file())
+        .ok_or_else(|| format!("this run has no checkpoint named `{name}` (`latest`, or a kept `updates-N`)"))
+}
+
 /// One evaluation as a query asks for it, after validation.
 pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest) -> Result<Metrics, String> {
     let limits = &cfg.settings.limits;
@@ -211,8 +228,9 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
                     .map_err(|e| e.to_string())?,
             )
         }
-        (None, Some(path)) => {
-            registry::by_name(&request.policy, Some(Path::new(path)), &cfg.env, opts).map_err(|e| e.to_string())?
+        (None, Some(name)) => {
+            let path = named_checkpoint(&cfg.checkpoint_dir, name)?;
+            registry::by_name(&request.policy, Some(&path), &cfg.env, opts).map_err(|e| e.to_string())?
         }
         (None, None) => {
             let newest = versions.lock().ok().and_then(|v| v.newest());
@@ -372,6 +390,7 @@ mod tests {
             env: EnvConfig::default(),
             agent: AgentConfig::default(),
             settings: EvaluatorSettings::default(),
+            checkpoint_dir: PathBuf::from("/nonexistent"),
         }
     }
 
@@ -459,6 +478,31 @@ mod tests {
         // A restarted learner's lower version still replaces the average.
         assert!(r.store(WeightsKind::Average, w(WeightsKind::Average, 2), 3));
         assert_eq!(r.newest().map(|(k, v, b)| (k, v, b[0])), Some((WeightsKind::Average, 2, 2)));
+    }
+
+    #[test]
+    fn a_query_names_a_checkpoint_of_the_run_and_never_reaches_a_file_by_path() {
+        let dir = tempfile::tempdir().unwrap();
+        let shipped = registry::shipped_model("social-astar").expect("the shipped model");
+        let kept = checkpoint::kept_dir(dir.path());
+        std::fs::create_dir_all(&kept).unwrap();
+        for (from, to) in [(shipped.clone(), kept.join("updates-000000007.safetensors"))] {
+            std::fs::copy(&from, &to).unwrap();
+            std::fs::copy(checkpoint::record_path(&from), checkpoint::record_path(&to)).unwrap();
+        }
+        let cfg = EvaluatorConfig { checkpoint_dir: dir.path().to_path_buf(), ..config() };
+        let v: Versions = Arc::default();
+        let named = |c: &str| EvalRequest { checkpoint: Some(c.into()), ..request("paper_s1", "social-astar") };
+        assert_eq!(answer(&cfg, &v, &named("updates-000000007")).unwrap().policy, "social-astar");
+        // Paths, even to a real checkpoint, are refused before any file is touched.
+        let real = shipped.display().to_string();
+        for bad in [real.as_str(), "../kept/updates-000000007", "..", "/etc/passwd", "kept/updates-000000007"] {
+            let e = answer(&cfg, &v, &named(bad)).unwrap_err();
+            assert!(e.contains("not a path"), "{bad}: {e}");
+        }
+        // A missing name says only that this run has none by that name.
+        let e = answer(&cfg, &v, &named("latest")).unwrap_err();
+        assert!(e.contains("no checkpoint named `latest`"), "{e}");
     }
 
     #[test]
