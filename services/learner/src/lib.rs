@@ -358,6 +358,7 @@ fn train_loop(
     };
     let mut learner = FastTrainer::new(FastNet::from_network(&save_net)?, TrainerConfig::from(&a.dqn));
     let (mut env_steps, started) = (resumed.as_ref().map_or(0, |r| r.env_steps), Instant::now());
+    let mut steps = StepCount::new(env_steps, started);
     if let Some(r) = &resumed {
         learner.set_updates(r.updates);
     }
@@ -406,7 +407,12 @@ fn train_loop(
         metrics.batch_wait_seconds.inc_by(waited.elapsed().as_secs_f64());
         let Some(reply) = reply else { break };
         feedback(Feedback::Taken)?;
-        env_steps = env_steps.max(reply.inserted_total);
+        // A count no replay could have reached is a forged or corrupt reply: its batch goes too.
+        if !steps.accept(reply.inserted_total, Instant::now()) {
+            metrics.rejected.with_label_values(&["replay", "implausible_count"]).inc();
+            continue;
+        }
+        env_steps = steps.count;
         batch.clear();
         let prioritized = reply.ids.len() == reply.transitions.len() && reply.weights.len() == reply.transitions.len();
         let mut ids = Vec::new();
@@ -480,6 +486,40 @@ fn train_loop(
     save(&learner, env_steps)
 }
 
+/// The cluster's environment steps as the replay counts them (`SampleReply::inserted_total`),
+/// taken only as far as a replay could have inserted since the last count accepted: one reply
+/// claiming `u64::MAX` would otherwise fix the step count, the ε schedule and every
+/// checkpoint record for good.
+struct StepCount {
+    count: u64,
+    at: Instant,
+}
+
+impl StepCount {
+    /// Transitions a replay can insert per second, 5× the fastest measured (BENCHMARKS.md).
+    const MAX_RATE: f64 = 1e7;
+    /// Headroom for a replay restored from a snapshot ahead of the learner's checkpoint.
+    const SLACK: u64 = 1 << 20;
+
+    fn new(count: u64, at: Instant) -> Self {
+        Self { count, at }
+    }
+
+    /// Takes `claimed` if it is within reach; a lower count (another replay's, or one that
+    /// restarted) leaves the count as it is and is accepted.
+    fn accept(&mut self, claimed: u64, now: Instant) -> bool {
+        let elapsed = now.saturating_duration_since(self.at).as_secs_f64();
+        let reach = self.count.saturating_add(Self::SLACK).saturating_add((Self::MAX_RATE * elapsed) as u64);
+        if claimed > reach {
+            return false;
+        }
+        if claimed > self.count {
+            (self.count, self.at) = (claimed, now);
+        }
+        true
+    }
+}
+
 /// Deletes the oldest kept checkpoints in `dir` until at most `limit` are left: the weights
 /// first, then the record (the reverse of [`keep`], so no reader finds weights without theirs).
 fn prune_kept(dir: &std::path::Path, limit: usize) -> Result<()> {
@@ -514,6 +554,21 @@ fn keep(latest: &std::path::Path, dir: &std::path::Path, updates: u64) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_step_count_no_replay_could_reach_is_refused() {
+        let t0 = Instant::now();
+        let mut steps = StepCount::new(1000, t0);
+        assert!(!steps.accept(u64::MAX, t0), "one forged reply would fix the step count for good");
+        assert_eq!(steps.count, 1000);
+        assert!(steps.accept(1000 + StepCount::SLACK, t0), "a restored replay ahead by the slack");
+        assert!(steps.accept(5, t0), "a lower count is no harm");
+        assert_eq!(steps.count, 1000 + StepCount::SLACK);
+        // Ten seconds on, the replay may have inserted up to 10⁸ more.
+        let later = t0 + Duration::from_secs(10);
+        assert!(!steps.accept(steps.count + 200_000_000, later));
+        assert!(steps.accept(steps.count + 50_000_000, later));
+    }
 
     #[test]
     fn pruning_keeps_the_newest_pairs_and_nothing_else_is_touched() {

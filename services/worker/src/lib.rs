@@ -240,8 +240,13 @@ pub async fn run(
             let net = match unpacked {
                 Ok(net) => net,
                 Err(e) => {
-                    tracing::warn!(error = %e, "dropping weights that do not fit the network");
-                    return rejected.with_label_values(&["weights", "invalid"]).inc();
+                    let count = rejected.with_label_values(&["weights", "invalid"]);
+                    count.inc();
+                    // Logged at the 1st, 2nd, 4th, … only: anyone who can publish must not fill the disk.
+                    if count.get().is_power_of_two() {
+                        tracing::warn!(error = %e, dropped = count.get(), "dropping weights that do not fit the network");
+                    }
+                    return;
                 }
             };
             w.safetensors = Vec::new();
