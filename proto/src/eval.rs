@@ -80,15 +80,44 @@ pub struct EvalLimits {
     pub max_humans: usize,
     /// Cells of the scenario's occupancy grid, default 4 000 000.
     pub max_grid_cells: usize,
+    /// Agent-steps one query may ask for (episodes × decision steps within the time limit ×
+    /// (pedestrians + robot)), default 5 × 10⁷: about a minute of simulation here.
+    pub max_agent_steps: u64,
+    /// Queries evaluated at once, default 2; more are answered "busy" at once.
+    pub max_concurrent: usize,
+    /// Seconds a query may take before it is answered with an error, default 300.
+    pub max_seconds: u64,
 }
 
 impl Default for EvalLimits {
     fn default() -> Self {
-        Self { max_episodes: 1000, max_humans: 200, max_grid_cells: 4_000_000 }
+        Self {
+            max_episodes: 1000,
+            max_humans: 200,
+            max_grid_cells: 4_000_000,
+            max_agent_steps: 50_000_000,
+            max_concurrent: 2,
+            max_seconds: 300,
+        }
     }
 }
 
 impl EvalLimits {
+    /// Checks the work a query asks for: `episodes` of at most `steps` decisions among
+    /// `humans` pedestrians.
+    pub fn check_work(&self, episodes: usize, steps: f64, humans: usize) -> Result<(), String> {
+        let work = episodes as f64 * steps.max(1.0) * (humans as f64 + 1.0);
+        if !(work <= self.max_agent_steps as f64) {
+            return Err(format!(
+                "the query asks for up to {work:.3e} agent-steps ({episodes} episodes × {steps:.0} decisions × {} agents), \
+                 more than the {} allowed",
+                humans + 1,
+                self.max_agent_steps
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks a loaded scenario's size: `humans` pedestrians, a grid of `grid_cells` cells.
     pub fn check_scenario(&self, humans: usize, grid_cells: usize) -> Result<(), String> {
         if humans > self.max_humans {

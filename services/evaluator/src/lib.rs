@@ -61,6 +61,8 @@ impl EvaluatorSettings {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_period("periodic_every_s", self.periodic_every_s)?;
         check_range("limits.max_episodes", self.limits.max_episodes, 1..=1_000_000)?;
+        check_range("limits.max_concurrent", self.limits.max_concurrent, 1..=64)?;
+        check_range("limits.max_seconds", self.limits.max_seconds, 1..=86_400)?;
         check_range("periodic_episodes", self.periodic_episodes, 1..=self.limits.max_episodes)?;
         check_range("keep_versions", self.keep_versions, 1..=1024)?;
         if self.periodic_scenario.trim().is_empty() {
@@ -204,6 +206,9 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
         (None, Some(text)) => Scenario::from_toml(text, "scenario_toml", scenario_limits).map_err(|e| e.to_string())?,
         _ => return Err("give exactly one of `scenario` and `scenario_toml`".into()),
     };
+    let crowd = &scenario.spec.crowd;
+    let humans = crowd.humans.len() + crowd.generator.as_ref().map_or(0, |g| g.count);
+    limits.check_work(request.episodes, (scenario.spec.time_limit / scenario.spec.time_step).ceil(), humans)?;
     let opts = registry::PolicyOptions::of(&cfg.agent);
     let trained = cfg.trained_policy();
     let mut policy: Box<dyn Policy + Send> = match (request.weights_version, &request.checkpoint) {
@@ -303,28 +308,46 @@ pub async fn run(
     ticker.tick().await;
     let started = Instant::now();
     let mut last_periodic = None;
+    // Each query runs in its own task, at most `max_concurrent` at once, so that shutdown and
+    // the periodic evaluation never wait behind one; the work is bounded by `max_agent_steps`.
+    let permits = Arc::new(tokio::sync::Semaphore::new(cfg.settings.limits.max_concurrent));
+    let mut queries = tokio::task::JoinSet::new();
     loop {
         tokio::select! {
             _ = shutdown.wait() => break,
+            Some(_) = queries.join_next(), if !queries.is_empty() => {}
             query = queryable.recv_async() => {
                 let Ok(query) = query else { break };
-                let bytes = query.payload().map(|p| p.to_bytes().to_vec()).unwrap_or_default();
-                let reply = match proto::decode_eval_request(&bytes) {
-                    Err(e) => EvalReply::error(e),
-                    Ok(request) => {
-                        let (c, v) = (cfg.clone(), versions.clone());
-                        match tokio::task::spawn_blocking(move || answer(&c, &v, &request)).await {
-                            Ok(Ok(m)) => EvalReply::Ok(m),
-                            Ok(Err(e)) => EvalReply::error(e),
-                            Err(_) => EvalReply::error("the evaluation failed unexpectedly"),
-                        }
-                    }
+                let Ok(permit) = permits.clone().try_acquire_owned() else {
+                    let busy = EvalReply::error(format!(
+                        "busy: {} queries are being evaluated; ask again later",
+                        cfg.settings.limits.max_concurrent
+                    ));
+                    reply_to(&query, &busy, &metrics).await;
+                    continue;
                 };
-                let status = if matches!(reply, EvalReply::Ok(_)) { "ok" } else { "error" };
-                metrics.requests.with_label_values(&[status]).inc();
-                if let Err(e) = query.reply(query.key_expr().clone(), proto::encode_eval_reply(&reply)).await {
-                    tracing::warn!(error = %e, "could not answer an eval query");
-                }
+                let (c, v, m) = (cfg.clone(), versions.clone(), metrics.clone());
+                queries.spawn(async move {
+                    let bytes = query.payload().map(|p| p.to_bytes().to_vec()).unwrap_or_default();
+                    let reply = match proto::decode_eval_request(&bytes) {
+                        Err(e) => EvalReply::error(e),
+                        Ok(request) => {
+                            let limit = Duration::from_secs(c.settings.limits.max_seconds);
+                            // The permit goes with the work, which outlives a timed-out reply.
+                            let work = tokio::task::spawn_blocking(move || {
+                                let _permit = permit;
+                                answer(&c, &v, &request)
+                            });
+                            match tokio::time::timeout(limit, work).await {
+                                Ok(Ok(Ok(metrics))) => EvalReply::Ok(metrics),
+                                Ok(Ok(Err(e))) => EvalReply::error(e),
+                                Ok(Err(_)) => EvalReply::error("the evaluation failed unexpectedly"),
+                                Err(_) => EvalReply::error(format!("the evaluation took over {} s", limit.as_secs())),
+                            }
+                        }
+                    };
+                    reply_to(&query, &reply, &m).await;
+                });
             }
             _ = ticker.tick(), if period.is_some() => {
                 // What a checkpoint would hold now: the average if the learner sends one.
@@ -356,6 +379,15 @@ pub async fn run(
         }
     }
     Ok(())
+}
+
+/// Answers `query` with `reply` and counts it.
+async fn reply_to(query: &zenoh::query::Query, reply: &EvalReply, metrics: &EvaluatorMetrics) {
+    let status = if matches!(reply, EvalReply::Ok(_)) { "ok" } else { "error" };
+    metrics.requests.with_label_values(&[status]).inc();
+    if let Err(e) = query.reply(query.key_expr().clone(), proto::encode_eval_reply(reply)).await {
+        tracing::warn!(error = %e, "could not answer an eval query");
+    }
 }
 
 /// One row of the evaluation log: wall_s, weights_version, scenario, episodes, success,
@@ -478,6 +510,17 @@ mod tests {
         // A restarted learner's lower version still replaces the average.
         assert!(r.store(WeightsKind::Average, w(WeightsKind::Average, 2), 3));
         assert_eq!(r.newest().map(|(k, v, b)| (k, v, b[0])), Some((WeightsKind::Average, 2, 2)));
+    }
+
+    #[test]
+    fn a_query_past_the_step_budget_is_refused_before_it_runs() {
+        let mut cfg = config();
+        let v: Versions = Arc::default();
+        let ten = EvalRequest { episodes: 10, ..request("circle_crossing", "sfm") };
+        assert!(answer(&cfg, &v, &ten).is_ok());
+        cfg.settings.limits.max_agent_steps = 1000;
+        let e = answer(&cfg, &v, &ten).unwrap_err();
+        assert!(e.contains("agent-steps") && e.contains("1000 allowed"), "{e}");
     }
 
     #[test]
