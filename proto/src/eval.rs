@@ -107,7 +107,7 @@ impl EvalLimits {
     /// `humans` pedestrians.
     pub fn check_work(&self, episodes: usize, steps: f64, humans: usize) -> Result<(), String> {
         let work = episodes as f64 * steps.max(1.0) * (humans as f64 + 1.0);
-        if !(work <= self.max_agent_steps as f64) {
+        if work > self.max_agent_steps as f64 {
             return Err(format!(
                 "the query asks for up to {work:.3e} agent-steps ({episodes} episodes × {steps:.0} decisions × {} agents), \
                  more than the {} allowed",

@@ -529,10 +529,9 @@ mod tests {
         let shipped = registry::shipped_model("social-astar").expect("the shipped model");
         let kept = checkpoint::kept_dir(dir.path());
         std::fs::create_dir_all(&kept).unwrap();
-        for (from, to) in [(shipped.clone(), kept.join("updates-000000007.safetensors"))] {
-            std::fs::copy(&from, &to).unwrap();
-            std::fs::copy(checkpoint::record_path(&from), checkpoint::record_path(&to)).unwrap();
-        }
+        let to = kept.join("updates-000000007.safetensors");
+        std::fs::copy(&shipped, &to).unwrap();
+        std::fs::copy(checkpoint::record_path(&shipped), checkpoint::record_path(&to)).unwrap();
         let cfg = EvaluatorConfig { checkpoint_dir: dir.path().to_path_buf(), ..config() };
         let v: Versions = Arc::default();
         let named = |c: &str| EvalRequest { checkpoint: Some(c.into()), ..request("paper_s1", "social-astar") };
