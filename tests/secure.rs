@@ -313,6 +313,16 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
         );
         eprintln!("[secure test] 3a. weights: learner's delivered, worker's dropped ({} received)", got.len());
 
+        // The Polyak average had no rule, so the evaluator silently ran the online weights.
+        let average = format!("socialstar/{PROBE_RUN}/weights/average");
+        let got = probe(&evaluator, &learner, &worker, &average).await;
+        assert!(got.iter().any(|m| m.starts_with("allowed")), "step 3c: the learner's average never arrived: {got:?}");
+        assert!(
+            !got.iter().any(|m| m.starts_with("denied")),
+            "step 3c: an average published with a worker's credentials was delivered: {got:?}"
+        );
+        eprintln!("[secure test] 3c. average weights: learner's delivered, worker's dropped ({} received)", got.len());
+
         let transitions = format!("socialstar/{PROBE_RUN}/transitions/w9");
         let got = probe(&replay, &worker, &learner, &transitions).await;
         assert!(got.iter().any(|m| m.starts_with("allowed")), "step 3b: {got:?}");
