@@ -304,33 +304,22 @@ fn secured_cluster_trains_refuses_strangers_and_enforces_the_acl() {
         let (worker, learner) = (as_user("worker").await, as_user("learner").await);
         let (replay, evaluator) = (as_user("replay").await, as_user("evaluator").await);
 
-        let weights = format!("socialstar/{PROBE_RUN}/weights/policy");
-        let got = probe(&evaluator, &learner, &worker, &weights).await;
-        assert!(got.iter().any(|m| m.starts_with("allowed")), "step 3a: {got:?}");
-        assert!(
-            !got.iter().any(|m| m.starts_with("denied")),
-            "step 3a: weights published with a worker's credentials were delivered: {got:?}"
-        );
-        eprintln!("[secure test] 3a. weights: learner's delivered, worker's dropped ({} received)", got.len());
-
-        // The Polyak average had no rule, so the evaluator silently ran the online weights.
-        let average = format!("socialstar/{PROBE_RUN}/weights/average");
-        let got = probe(&evaluator, &learner, &worker, &average).await;
-        assert!(got.iter().any(|m| m.starts_with("allowed")), "step 3c: the learner's average never arrived: {got:?}");
-        assert!(
-            !got.iter().any(|m| m.starts_with("denied")),
-            "step 3c: an average published with a worker's credentials was delivered: {got:?}"
-        );
-        eprintln!("[secure test] 3c. average weights: learner's delivered, worker's dropped ({} received)", got.len());
-
-        let transitions = format!("socialstar/{PROBE_RUN}/transitions/w9");
-        let got = probe(&replay, &worker, &learner, &transitions).await;
-        assert!(got.iter().any(|m| m.starts_with("allowed")), "step 3b: {got:?}");
-        assert!(
-            !got.iter().any(|m| m.starts_with("denied")),
-            "step 3b: transitions published with the learner's credentials were delivered: {got:?}"
-        );
-        eprintln!("[secure test] 3b. transitions: worker's delivered, learner's dropped ({} received)", got.len());
+        // Each key: the allowed sender's messages arrive, the other's are dropped by the router.
+        let steps = [
+            ("3a", "weights", &evaluator, &learner, &worker, "weights/policy"),
+            // The Polyak average had no rule, so the evaluator silently ran the online weights.
+            ("3b", "average weights", &evaluator, &learner, &worker, "weights/average"),
+            ("3c", "transitions", &replay, &worker, &learner, "transitions/w9"),
+        ];
+        for (step, what, receiver, allowed, denied, key) in steps {
+            let got = probe(receiver, allowed, denied, &format!("socialstar/{PROBE_RUN}/{key}")).await;
+            assert!(got.iter().any(|m| m.starts_with("allowed")), "step {step}: no {what} arrived: {got:?}");
+            assert!(
+                !got.iter().any(|m| m.starts_with("denied")),
+                "step {step}: {what} from the wrong credentials were delivered: {got:?}"
+            );
+            eprintln!("[secure test] {step}. {what}: delivered from the allowed sender only ({} received)", got.len());
+        }
         for session in [worker, learner, replay, evaluator] {
             let _ = session.close().await;
         }
