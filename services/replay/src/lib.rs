@@ -143,6 +143,42 @@ struct Demand {
     n: u32,
     wanted: u64,
     served: u64,
+    /// When its last demand came.
+    heard: std::time::Instant,
+}
+
+/// The streaming learners' demands, at most [`MAX_STREAM_LEARNERS`] of them.
+#[derive(Default)]
+struct Demands {
+    by_learner: HashMap<String, Demand>,
+}
+
+impl Demands {
+    /// A learner silent this long loses its place to a new one (a learner that restarted comes
+    /// back under a new id; without eviction eight restarts would lock every learner out).
+    const STALE: std::time::Duration = std::time::Duration::from_secs(30);
+    /// What a learner is owed when first heard of: what it can have in flight, not its whole
+    /// history of demand (after a replay restart it would be streamed all of it at once).
+    const FIRST_OWED: u64 = 64;
+
+    /// Takes a demand; `Err` with the rejection reason when no place is free.
+    fn record(&mut self, d: StreamDemand, now: std::time::Instant) -> Result<(), &'static str> {
+        if let Some(entry) = self.by_learner.get_mut(&d.learner) {
+            entry.n = d.n;
+            entry.wanted = entry.wanted.max(d.wanted_total);
+            entry.heard = now;
+            return Ok(());
+        }
+        if self.by_learner.len() >= MAX_STREAM_LEARNERS {
+            self.by_learner.retain(|_, e| now.saturating_duration_since(e.heard) < Self::STALE);
+        }
+        if self.by_learner.len() >= MAX_STREAM_LEARNERS {
+            return Err("too_many_learners");
+        }
+        let served = d.wanted_total.saturating_sub(Self::FIRST_OWED);
+        self.by_learner.insert(d.learner, Demand { n: d.n, wanted: d.wanted_total, served, heard: now });
+        Ok(())
+    }
 }
 
 /// Runs the replay until `shutdown` fires.
@@ -168,7 +204,7 @@ pub async fn run(
         _ => Memory::new(settings.clone(), SEED),
     };
     let memory = Arc::new(Mutex::new(memory));
-    let demands: Arc<Mutex<HashMap<String, Demand>>> = Arc::default();
+    let demands: Arc<Mutex<Demands>> = Arc::default();
     // Wakes the serving loop when a stream may have something to send.
     let wake = Arc::new(tokio::sync::Notify::new());
     let (mem, m, streams, woken) = (memory.clone(), metrics.clone(), demands.clone(), wake.clone());
@@ -194,7 +230,7 @@ pub async fn run(
             }
             m.inserted.inc_by(count);
             m.size.set(mem.len() as i64);
-            if streams.lock().is_ok_and(|d| !d.is_empty()) {
+            if streams.lock().is_ok_and(|d| !d.by_learner.is_empty()) {
                 woken.notify_one();
             }
         })
@@ -223,13 +259,10 @@ pub async fn run(
                 Err(e) => return m.rejected.with_label_values(&["replay", e.reason()]).inc(),
             };
             let Ok(mut streams) = streams.lock() else { return };
-            if !streams.contains_key(&d.learner) && streams.len() >= MAX_STREAM_LEARNERS {
-                return m.rejected.with_label_values(&["replay", "too_many_learners"]).inc();
+            match streams.record(d, std::time::Instant::now()) {
+                Ok(()) => woken.notify_one(),
+                Err(reason) => m.rejected.with_label_values(&["replay", reason]).inc(),
             }
-            let entry = streams.entry(d.learner).or_insert(Demand { n: d.n, wanted: 0, served: 0 });
-            entry.n = d.n;
-            entry.wanted = entry.wanted.max(d.wanted_total);
-            woken.notify_one();
         })
         .await
         .map_err(|e| anyhow::anyhow!("declaring the demand subscriber: {e}"))?;
@@ -307,7 +340,7 @@ async fn serve_streams(
     run: &str,
     session: &Session,
     memory: &Mutex<Memory>,
-    demands: &Mutex<HashMap<String, Demand>>,
+    demands: &Mutex<Demands>,
     metrics: &ReplayMetrics,
     buf: &mut Vec<u8>,
 ) -> bool {
@@ -315,7 +348,11 @@ async fn serve_streams(
         // One batch for the learner owed the most, taken under the locks, sent without them.
         let next = {
             let (Ok(mut mem), Ok(mut demands)) = (memory.lock(), demands.lock()) else { return false };
-            let owed = demands.iter_mut().filter(|(_, d)| d.served < d.wanted).max_by_key(|(_, d)| d.wanted - d.served);
+            let owed = demands
+                .by_learner
+                .iter_mut()
+                .filter(|(_, d)| d.served < d.wanted)
+                .max_by_key(|(_, d)| d.wanted - d.served);
             match owed {
                 Some((learner, d)) if mem.may_sample(d.n.min(mem.settings.max_batch) as u64) => {
                     let reply = mem.sample(d.n);
@@ -337,6 +374,37 @@ async fn serve_streams(
             tracing::warn!(error = %e, %learner, "could not stream a batch");
         }
     }
-    demands.lock().is_ok_and(|d| d.values().any(|d| d.served < d.wanted))
+    demands.lock().is_ok_and(|d| d.by_learner.values().any(|d| d.served < d.wanted))
         && memory.lock().is_ok_and(|m| m.may_sample(1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    fn demand(learner: &str, wanted_total: u64) -> StreamDemand {
+        StreamDemand { learner: learner.into(), n: 64, wanted_total }
+    }
+
+    #[test]
+    fn silent_learners_give_way_and_a_new_one_is_owed_only_what_it_can_hold() {
+        let (t0, mut d) = (Instant::now(), Demands::default());
+        for k in 0..MAX_STREAM_LEARNERS {
+            d.record(demand(&format!("l{k}"), 8), t0).unwrap();
+        }
+        // Eight live learners: a ninth waits.
+        assert_eq!(d.record(demand("l9", 8), t0 + Duration::from_secs(1)), Err("too_many_learners"));
+        // After eight restarts the old ids fall silent: a new learner gets a place.
+        let later = t0 + Demands::STALE + Duration::from_secs(1);
+        d.record(demand("l0", 9), later).unwrap();
+        d.record(demand("fresh", 100_000), later).unwrap();
+        assert_eq!(d.by_learner.len(), 2, "only the silent ones were evicted");
+        let fresh = &d.by_learner["fresh"];
+        assert_eq!(fresh.wanted - fresh.served, Demands::FIRST_OWED, "not its whole history of demand");
+        // A known learner's demand grows its debt, and never shrinks it.
+        d.record(demand("fresh", 100_010), later).unwrap();
+        d.record(demand("fresh", 5), later).unwrap();
+        assert_eq!(d.by_learner["fresh"].wanted, 100_010);
+    }
 }
