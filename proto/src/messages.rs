@@ -273,6 +273,24 @@ mod tests {
     }
 
     #[test]
+    fn implausible_transitions_are_refused() {
+        let mut bad = transition(false, false);
+        bad.state.robot[2] = f32::NAN;
+        assert!(!bad.is_plausible());
+        assert!(transition(false, false).is_plausible());
+        // Finite but huge: one such reward made the learner's MSE loss infinite for good.
+        let mut huge = transition(false, false);
+        huge.reward = 1e30;
+        assert!(!huge.is_plausible(), "a reward of 1e30 passed");
+        let mut far = transition(false, false);
+        far.next_state.humans = vec![[1e20, 0.0, 0.0, 0.0, 0.3]];
+        assert!(!far.is_plausible(), "a pedestrian 1e20 m away passed");
+        let mut long = transition(false, false);
+        long.dt = 1e9;
+        assert!(!long.is_plausible(), "a Δt of 1e9 s passed");
+    }
+
+    #[test]
     fn discount_is_zero_at_the_end_else_gamma_to_dt() {
         assert_eq!(transition(true, false).discount(0.9, false), 0.0);
         assert_eq!(transition(false, true).discount(0.9, true), 0.0);

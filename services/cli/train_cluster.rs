@@ -41,12 +41,11 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     let started = Instant::now();
     let (trigger, shutdown) = shutdown_channel();
     let _signals = trigger.trigger_on_signal();
-    let router_args = ZenohArgs {
-        mode: Some(Mode::Router),
+    let router_args = crate::router::router_zenoh(&ZenohArgs {
         listen: vec!["tcp/127.0.0.1:0".into()],
         no_multicast_scouting: true,
         ..ZenohArgs::default()
-    };
+    });
     let router = socialstar_runtime::open_session(&router_args).await?;
     let endpoint = socialstar_runtime::listening_endpoints(&router)
         .await

@@ -357,8 +357,8 @@ fn train_loop(
         (Network::new(&a.network, &device, a.train.seed)?, None)
     };
     let mut learner = FastTrainer::new(FastNet::from_network(&save_net)?, TrainerConfig::from(&a.dqn));
-    let (mut env_steps, started) = (resumed.as_ref().map_or(0, |r| r.env_steps), Instant::now());
-    let mut steps = StepCount::new(env_steps, started);
+    let started = Instant::now();
+    let mut steps = StepCount::new(resumed.as_ref().map_or(0, |r| r.env_steps), started);
     if let Some(r) = &resumed {
         learner.set_updates(r.updates);
     }
@@ -399,7 +399,7 @@ fn train_loop(
         Ok(())
     };
     // Workers act with the initial weights until the first update.
-    send(WeightsKind::Policy, policy_version, &learner, env_steps, &mut buf)?;
+    send(WeightsKind::Policy, policy_version, &learner, steps.count, &mut buf)?;
     while !stop.load(Ordering::Relaxed) {
         let waited = Instant::now();
         // The prefetch task exits on shutdown and drops its sender, which ends this wait.
@@ -412,7 +412,6 @@ fn train_loop(
             metrics.rejected.with_label_values(&["replay", "implausible_count"]).inc();
             continue;
         }
-        env_steps = steps.count;
         batch.clear();
         let prioritized = reply.ids.len() == reply.transitions.len() && reply.weights.len() == reply.transitions.len();
         let mut ids = Vec::new();
@@ -453,20 +452,20 @@ fn train_loop(
         metrics.updates.inc();
         if learner.updates() % publish_every == 0 {
             policy_version += 1;
-            send(WeightsKind::Policy, policy_version, &learner, env_steps, &mut buf)?;
+            send(WeightsKind::Policy, policy_version, &learner, steps.count, &mut buf)?;
             metrics.weights_version.set(policy_version as i64);
             version_out.store(policy_version, Ordering::Relaxed);
         }
         if learner.updates() % a.dqn.target_update == 0 {
             target_version += 1;
-            send(WeightsKind::Target, target_version, &learner, env_steps, &mut buf)?;
+            send(WeightsKind::Target, target_version, &learner, steps.count, &mut buf)?;
         }
         let keep_now = s.keep_every > 0 && learner.updates() % s.keep_every == 0;
         if keep_now || (s.checkpoint_every > 0 && learner.updates() % s.checkpoint_every == 0) {
-            save(&learner, env_steps)?;
+            save(&learner, steps.count)?;
             // The evaluator evaluates what the checkpoints hold.
             if a.dqn.polyak > 0.0 {
-                send(WeightsKind::Average, policy_version, &learner, env_steps, &mut buf)?;
+                send(WeightsKind::Average, policy_version, &learner, steps.count, &mut buf)?;
             }
         }
         if keep_now {
@@ -483,7 +482,7 @@ fn train_loop(
             break;
         }
     }
-    save(&learner, env_steps)
+    save(&learner, steps.count)
 }
 
 /// The cluster's environment steps as the replay counts them (`SampleReply::inserted_total`),

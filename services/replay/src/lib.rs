@@ -14,7 +14,7 @@ mod memory;
 mod snapshot;
 mod sumtree;
 
-pub use memory::{plausible, Memory};
+pub use memory::Memory;
 
 use anyhow::Result;
 use prometheus::{IntCounter, IntCounterVec, IntGauge, Registry};
@@ -220,7 +220,7 @@ pub async fn run(
             if keys::worker_of(&key) != Some(batch.worker.as_str()) {
                 return m.rejected.with_label_values(&["transitions", "worker_mismatch"]).inc();
             }
-            if !batch.items.iter().all(|i| plausible(&i.transition)) {
+            if !batch.items.iter().all(|i| i.transition.is_plausible()) {
                 return m.rejected.with_label_values(&["transitions", "invalid"]).inc();
             }
             let Ok(mut mem) = mem.lock() else { return };

@@ -157,11 +157,6 @@ impl Memory {
     }
 }
 
-/// Whether every number of a transition is finite and its crowd fits the protocol's bounds.
-pub fn plausible(t: &Transition) -> bool {
-    t.is_plausible()
-}
-
 #[cfg(test)]
 pub(crate) mod tests {
     use super::*;
@@ -244,23 +239,5 @@ pub(crate) mod tests {
         let r = m.sample(4);
         assert_eq!(r.transitions.len(), 4);
         assert!(r.ids.is_empty() && r.weights.is_empty());
-    }
-
-    #[test]
-    fn implausible_transitions_are_refused() {
-        let mut bad = t(1.0);
-        bad.state.robot[2] = f32::NAN;
-        assert!(!plausible(&bad));
-        assert!(plausible(&t(1.0)));
-        // Finite but huge: one such reward made the learner's MSE loss infinite for good.
-        let mut huge = t(1.0);
-        huge.reward = 1e30;
-        assert!(!plausible(&huge), "a reward of 1e30 passed");
-        let mut far = t(1.0);
-        far.next_state.humans = vec![[1e20, 0.0, 0.0, 0.0, 0.3]];
-        assert!(!plausible(&far), "a pedestrian 1e20 m away passed");
-        let mut long = t(1.0);
-        long.dt = 1e9;
-        assert!(!plausible(&long), "a Δt of 1e9 s passed");
     }
 }

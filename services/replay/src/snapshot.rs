@@ -1,7 +1,7 @@
 //! Replay snapshots: the memory written to one file (atomically) and restored from it on
 //! start, every transition checked before it is trusted.
 
-use crate::memory::{plausible, Memory};
+use crate::memory::Memory;
 use crate::ReplaySettings;
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
@@ -61,7 +61,7 @@ impl Memory {
             snapshot.format
         );
         anyhow::ensure!(used == bytes.len(), "{shown} has {} trailing bytes", bytes.len() - used);
-        if let Some(k) = snapshot.items.iter().position(|(t, _)| !plausible(t)) {
+        if let Some(k) = snapshot.items.iter().position(|(t, _)| !t.is_plausible()) {
             anyhow::bail!("{shown}: transition {k} has non-finite numbers or too many pedestrians");
         }
         anyhow::ensure!(snapshot.inserted >= snapshot.items.len() as u64, "{shown}: counters disagree with the items");
