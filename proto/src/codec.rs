@@ -21,8 +21,8 @@ pub const MAGIC: [u8; 4] = *b"SSTR";
 /// The schema version every frame carries. Bump it on any change of a message's fields,
 /// their order or their types; `decode` rejects every other version.
 /// History: 1 first release; 2 `Weights::published_unix_ns`, prioritized replay (`SampleReply`
-/// ids and weights, `PriorityUpdate`) and stream serving (`StreamDemand`).
-pub const SCHEMA_VERSION: u16 = 2;
+/// ids and weights, `PriorityUpdate`) and stream serving (`StreamDemand`); 3 `Weights::epoch`.
+pub const SCHEMA_VERSION: u16 = 3;
 
 /// Bytes before the payload: magic, version, kind.
 pub const HEADER_LEN: usize = 7;
@@ -290,7 +290,7 @@ mod tests {
     fn header_layout() {
         let bytes = encode(&SampleRequest { n: 300 });
         assert_eq!(&bytes[..4], b"SSTR");
-        assert_eq!(&bytes[4..6], &[2, 0]);
+        assert_eq!(&bytes[4..6], &[3, 0]);
         assert_eq!(bytes[6], SampleRequest::KIND);
         // 300 as a bincode varint: 251 marks a u16 that follows, little-endian.
         assert_eq!(&bytes[7..], &[251, 44, 1]);

@@ -125,6 +125,10 @@ pub enum WeightsKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Weights {
     pub kind: WeightsKind,
+    /// The learner's run epoch: it rises at every learner start (resumed or not), so that
+    /// receivers take a restarted learner's weights whatever their version; within an epoch the
+    /// version orders them. Receivers keep the newest (epoch, version).
+    pub epoch: u64,
     /// Increases with every publication of this kind; workers tag their batches with it.
     pub version: u64,
     /// Learner (gradient) steps done when the weights were taken.
@@ -143,10 +147,21 @@ pub struct Weights {
 }
 
 impl Weights {
-    /// Weights with the checksum of `safetensors` filled in.
+    /// Weights of epoch 0 with the checksum of `safetensors` filled in.
     pub fn new(kind: WeightsKind, version: u64, learner_step: u64, env_steps: u64, safetensors: Vec<u8>) -> Self {
         let checksum = crc32fast::hash(&safetensors);
-        Self { kind, version, learner_step, env_steps, safetensors, checksum, published_unix_ns: unix_ns_now() }
+        let published_unix_ns = unix_ns_now();
+        Self { kind, epoch: 0, version, learner_step, env_steps, safetensors, checksum, published_unix_ns }
+    }
+
+    /// The same weights in run epoch `epoch`.
+    pub fn in_epoch(self, epoch: u64) -> Self {
+        Self { epoch, ..self }
+    }
+
+    /// The order receivers keep weights by: epoch, then version.
+    pub fn order(&self) -> (u64, u64) {
+        (self.epoch, self.version)
     }
 
     /// Seconds from publication to now on this host's clock (0 if the clock runs behind).

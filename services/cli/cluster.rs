@@ -10,7 +10,9 @@ use crate::router;
 use crate::service_args::{service_id, ServiceArgs};
 use anyhow::{Context, Result};
 use clap::{Args, Subcommand};
-use socialstar_runtime::{prometheus::Registry, shutdown_channel, MetricsServer, ShutdownListener, ZenohArgs};
+use socialstar_runtime::{
+    prometheus::Registry, shutdown_channel, Heartbeat, MetricsServer, ShutdownListener, ZenohArgs,
+};
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use zenoh::Session;
@@ -78,12 +80,15 @@ struct Process<'a> {
 impl Process<'_> {
     /// Opens the session, serves /metrics and writes the ready file; the server lasts as long
     /// as the returned guard.
-    async fn start(&self, zenoh: &ZenohArgs) -> Result<(Session, Option<MetricsServer>)> {
+    /// `/healthz` fails once `heartbeat`, which the service's main loop beats, is stale.
+    async fn start(&self, zenoh: &ZenohArgs, heartbeat: &Heartbeat) -> Result<(Session, Option<MetricsServer>)> {
         let session = socialstar_runtime::open_session(zenoh).await?;
         let server = match self.args.metrics {
             None => None,
             Some(addr) => {
-                Some(MetricsServer::start(addr, self.registry.clone(), self.shutdown.clone().wait_owned()).await?)
+                let (registry, health, stop) =
+                    (self.registry.clone(), Some(heartbeat.clone()), self.shutdown.clone().wait_owned());
+                Some(MetricsServer::start(addr, registry, health, stop).await?)
             }
         };
         if let Some(path) = &self.args.ready_file {
@@ -119,21 +124,22 @@ pub fn run(service: Service) -> Result<()> {
             Service::Router(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = router::RouterMetrics::register(&registry)?;
-                let (session, _m) =
-                    process("router", &a.service).start(&router::router_zenoh(&a.service.zenoh)).await?;
+                let (session, _m) = process("router", &a.service)
+                    .start(&router::router_zenoh(&a.service.zenoh), &metrics.heartbeat)
+                    .await?;
                 router::run(cfg.router(&a.service.run), session, metrics, shutdown).await
             }
             Service::Replay(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = socialstar_replay::ReplayMetrics::register(&registry)?;
-                let (session, _m) = process("replay", &a.service).start(&a.service.zenoh).await?;
+                let (session, _m) = process("replay", &a.service).start(&a.service.zenoh, &metrics.heartbeat).await?;
                 let rc = cfg.replay(&a.service.run, service_id(&a.service, &session));
                 socialstar_replay::run(rc, session, metrics, shutdown).await
             }
             Service::Learner(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = socialstar_learner::LearnerMetrics::register(&registry)?;
-                let (session, _m) = process("learner", &a.service).start(&a.service.zenoh).await?;
+                let (session, _m) = process("learner", &a.service).start(&a.service.zenoh, &metrics.heartbeat).await?;
                 let mut lc = cfg.learner(&a.service.run, service_id(&a.service, &session));
                 if let Some(dir) = &a.checkpoint_dir {
                     lc.settings.checkpoint_dir = dir.clone();
@@ -143,7 +149,7 @@ pub fn run(service: Service) -> Result<()> {
             Service::Worker(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = socialstar_worker::WorkerMetrics::register(&registry)?;
-                let (session, _m) = process("worker", &a.service).start(&a.service.zenoh).await?;
+                let (session, _m) = process("worker", &a.service).start(&a.service.zenoh, &metrics.heartbeat).await?;
                 let mut wc = cfg.worker(&a.service.run, service_id(&a.service, &session));
                 wc.settings.demonstrator |= a.demonstrator;
                 if let Some(k) = a.envs {
@@ -155,7 +161,8 @@ pub fn run(service: Service) -> Result<()> {
             Service::Evaluator(a) => {
                 let cfg = Config::load(a.service.config.as_deref())?;
                 let metrics = socialstar_evaluator::EvaluatorMetrics::register(&registry)?;
-                let (session, _m) = process("evaluator", &a.service).start(&a.service.zenoh).await?;
+                let (session, _m) =
+                    process("evaluator", &a.service).start(&a.service.zenoh, &metrics.heartbeat).await?;
                 let ec = cfg.evaluator(&a.service.run, service_id(&a.service, &session));
                 socialstar_evaluator::run(ec, session, metrics, shutdown).await
             }

@@ -188,7 +188,7 @@ mod tests {
             ("[cluster.evaluator]\nperiodic_every_s = inf\n", "cluster.evaluator", "periodic_every_s"),
             ("[cluster.evaluator]\nperiodic_every_s = 1e-9\n", "cluster.evaluator", "periodic_every_s"),
             ("[cluster.evaluator]\nkeep_versions = 0\n", "cluster.evaluator", "keep_versions"),
-            ("[cluster.replay]\nsnapshot_every_s = inf\n", "cluster.replay", "snapshot_every_s"),
+            ("[cluster.replay]\nfsync_every_s = inf\n", "cluster.replay", "fsync_every_s"),
             ("[cluster.replay]\nmax_batch = 0\n", "cluster.replay", "max_batch"),
         ] {
             let err = Config::parse(text, "c.toml").unwrap_err();
@@ -223,7 +223,7 @@ mod tests {
         let err = Config::parse("[cluster.replay]\nprioritized = true\npriority_alpha = 2.0\n", "y.toml").unwrap_err();
         let msg = format!("{err:#}");
         assert!(msg.contains("y.toml") && msg.contains("priority_alpha"), "{msg}");
-        let ok = Config::parse("[cluster.replay]\nprioritized = true\nsnapshot = \"r.snap\"\n", "z.toml").unwrap();
+        let ok = Config::parse("[cluster.replay]\nprioritized = true\nlog_dir = \"replay-log\"\n", "z.toml").unwrap();
         assert!(ok.cluster.replay.prioritized);
     }
 }

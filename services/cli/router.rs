@@ -5,7 +5,7 @@
 
 use anyhow::Result;
 use socialstar_runtime::prometheus::{IntGauge, Registry};
-use socialstar_runtime::{Mode, ShutdownListener, ZenohArgs};
+use socialstar_runtime::{Heartbeat, Mode, ShutdownListener, ZenohArgs};
 use zenoh::Session;
 
 /// Where a router listens when told nowhere: Zenoh's default port on every interface.
@@ -22,12 +22,14 @@ pub struct RouterConfig {
 #[derive(Clone)]
 pub struct RouterMetrics {
     pub workers_alive: IntGauge,
+    pub heartbeat: Heartbeat,
 }
 
 impl RouterMetrics {
     pub fn register(registry: &Registry) -> Result<Self> {
         let gauge = IntGauge::new("socialstar_workers_alive", "Workers of this run holding a liveliness token")?;
-        Ok(Self { workers_alive: socialstar_runtime::register(registry, gauge)? })
+        let heartbeat = Heartbeat::register(registry)?;
+        Ok(Self { workers_alive: socialstar_runtime::register(registry, gauge)?, heartbeat })
     }
 }
 
@@ -54,6 +56,19 @@ pub async fn run(
     let _workers = socialstar_runtime::count_liveliness(&session, key, metrics.workers_alive).await?;
     let endpoints = socialstar_runtime::listening_endpoints(&session).await;
     tracing::info!(run = %cfg.run, ?endpoints, "router up");
-    shutdown.wait_owned().await;
+    // Alive while its session is open and its runtime answers timers.
+    let mut tick = tokio::time::interval(std::time::Duration::from_secs(1));
+    let stopped = shutdown.wait_owned();
+    tokio::pin!(stopped);
+    loop {
+        tokio::select! {
+            () = &mut stopped => break,
+            _ = tick.tick() => {
+                if !session.is_closed() {
+                    metrics.heartbeat.beat();
+                }
+            }
+        }
+    }
     session.close().await.map_err(|e| anyhow::anyhow!("closing the router: {e}"))
 }

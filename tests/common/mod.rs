@@ -89,9 +89,33 @@ impl Procs {
         self.0.len() - 1
     }
 
+    /// Kills process `i` with SIGKILL (no shutdown, no flush: a crash) and waits for it.
+    pub fn kill(&mut self, i: usize) {
+        let p = &mut self.0[i];
+        p.child.kill().unwrap_or_else(|e| panic!("cannot kill {}: {e}", p.name));
+        let _ = p.child.wait();
+        p.name = format!("{} (killed)", p.name);
+    }
+
+    /// Sends process `i` the signal `name` (`STOP`, `CONT`, …) with kill(1).
+    pub fn signal(&mut self, i: usize, name: &str) {
+        let pid = self.0[i].child.id().to_string();
+        let ok = Command::new("kill").args(["-s", name, &pid]).status().is_ok_and(|s| s.success());
+        assert!(ok, "kill -s {name} {} failed", self.0[i].name);
+    }
+
+    /// The resident memory of process `i` in KiB (Linux /proc), if it is running.
+    pub fn rss_kib(&self, i: usize) -> Option<u64> {
+        let status = std::fs::read_to_string(format!("/proc/{}/status", self.0[i].child.id())).ok()?;
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix("VmRSS:"))
+            .and_then(|v| v.trim().trim_end_matches(" kB").trim().parse().ok())
+    }
+
     /// Panics naming every process that is no longer running.
     pub fn assert_alive(&mut self, step: &str) {
-        for p in &mut self.0 {
+        for p in self.0.iter_mut().filter(|p| !p.name.ends_with("(killed)")) {
             if let Ok(Some(status)) = p.child.try_wait() {
                 panic!("step `{step}`: {} exited with {status}", p.name);
             }
@@ -139,6 +163,8 @@ impl Procs {
     /// file, which the service writes once it has bound its ports.
     pub fn spawn_ready(&mut self, name: &str, args: &[String], dir: &Path, end: Instant) -> (usize, Ready) {
         let file = dir.join(format!("{name}.ready.json"));
+        // A restarted service's old file must not pass for its new one.
+        let _ = std::fs::remove_file(&file);
         let mut args = args.to_vec();
         args.extend(["--ready-file".to_owned(), file.to_str().expect("a UTF-8 temp path").to_owned()]);
         let i = self.spawn(name, &args);
@@ -157,6 +183,29 @@ impl Procs {
             std::thread::sleep(Duration::from_millis(50));
         }
     }
+}
+
+/// Sum of the samples of `name` (any labels) on `addr`'s /metrics; `None` while it does not
+/// answer or has no such sample.
+pub fn metric_sum(addr: SocketAddr, name: &str) -> Option<f64> {
+    use std::io::{Read, Write};
+    let mut s = std::net::TcpStream::connect_timeout(&addr, Duration::from_secs(5)).ok()?;
+    s.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
+    s.write_all(format!("GET /metrics HTTP/1.0\r\nHost: {addr}\r\n\r\n").as_bytes()).ok()?;
+    let mut body = String::new();
+    s.read_to_string(&mut body).ok()?;
+    let (head, body) = body.split_once("\r\n\r\n")?;
+    if !head.lines().next()?.contains(" 200") {
+        return None;
+    }
+    let mut total = None;
+    for line in body.lines().filter(|l| !l.starts_with('#')) {
+        let Some((series, value)) = line.rsplit_once(' ') else { continue };
+        if series.split('{').next() == Some(name) {
+            *total.get_or_insert(0.0) += value.parse::<f64>().ok()?;
+        }
+    }
+    total
 }
 
 /// `socialstar query --connect ENDPOINT --run RUN --timeout T [EXTRA…] eval` for one episode of
@@ -192,6 +241,11 @@ pub fn wait_for<T>(step: &str, limit: Duration, deadline: Instant, mut f: impl F
 
 /// Writes configs/default.toml with [`OVERRIDES`] merged into its tables to `path`.
 pub fn write_config(path: &Path) {
+    write_config_with(path, "");
+}
+
+/// [`write_config`] with `extra` (TOML) merged in after [`OVERRIDES`].
+pub fn write_config_with(path: &Path, extra: &str) {
     fn merge(base: &mut toml::Table, over: toml::Table) {
         for (k, v) in over {
             match (base.get_mut(&k), v) {
@@ -205,5 +259,6 @@ pub fn write_config(path: &Path) {
     let mut base: toml::Table =
         toml::from_str(include_str!("../../configs/default.toml")).expect("default.toml parses");
     merge(&mut base, toml::from_str(OVERRIDES).expect("overrides parse"));
+    merge(&mut base, toml::from_str(extra).expect("the extra overrides parse"));
     std::fs::write(path, toml::to_string(&base).expect("config serialises")).expect("write the config");
 }

@@ -32,6 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         updates: 0,
         wall_time_s: 0.0,
         evaluation: serde_json::Value::Null,
+        weights_crc32: None,
     };
     checkpoint::save(std::path::Path::new(&path), &net, &record)?;
     println!("wrote {path}");

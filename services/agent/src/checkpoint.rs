@@ -32,6 +32,8 @@ pub enum CheckpointError {
     Unexpected(String),
     #[error("weights tensor `{0}` holds a non-finite value")]
     NonFinite(String),
+    #[error("{path}: the weights are not the ones its record was written with (a torn pair: CRC32 {found:08x}, the record says {expected:08x})")]
+    Torn { path: PathBuf, expected: u32, found: u32 },
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
 }
@@ -62,6 +64,10 @@ pub struct CheckpointRecord {
     /// Evaluation figures (e.g. metrics.json objects by scenario).
     #[serde(default)]
     pub evaluation: serde_json::Value,
+    /// CRC32 of the weights file this record was written with ([`save`] fills it in): a
+    /// reader that finds other weights beside it has a torn pair. Absent in older records.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_crc32: Option<u32>,
 }
 
 /// A learner's checkpoint folder: its newest checkpoint, written every `checkpoint_every`
@@ -150,22 +156,37 @@ pub fn load_bytes(net: &mut Network, bytes: &[u8]) -> Result<(), CheckpointError
     Ok(())
 }
 
-/// Writes `weights` (safetensors) and its record beside it.
+/// Writes `weights` (safetensors) and its record beside it, each durably (see
+/// [`write_durable`]); the record carries the weights' CRC32, so that a reader between the two
+/// renames, or after a crash there, finds a torn pair ([`CheckpointError::Torn`]) rather than
+/// weights that are not the record's.
 pub fn save(path: &Path, net: &Network, record: &CheckpointRecord) -> Result<(), CheckpointError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Write { path: dir.to_path_buf(), source })?;
     }
     let bytes = to_bytes(net)?;
-    write_atomic(path, &bytes)?;
-    let json = serde_json::to_vec_pretty(record).map_err(|e| CheckpointError::Format(e.to_string()))?;
-    write_atomic(&record_path(path), &json)
+    let record = CheckpointRecord { weights_crc32: Some(crc32fast::hash(&bytes)), ..record.clone() };
+    let json = serde_json::to_vec_pretty(&record).map_err(|e| CheckpointError::Format(e.to_string()))?;
+    write_durable(path, &bytes)?;
+    write_durable(&record_path(path), &json)
 }
 
-/// Writes through a temporary file and a rename, so a crash never leaves a torn file.
-fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+/// Writes `bytes` to `path` through a temporary file that is fsync'd before it is renamed over
+/// `path`, and the folder after: a crash leaves the old file or the new one, whole, never a
+/// torn one, and once this returns the new one survives a power cut.
+pub fn write_durable(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
+    use std::io::Write;
+    let write_err = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| CheckpointError::Write { path, source }
+    };
     let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, bytes).map_err(|source| CheckpointError::Write { path: tmp.clone(), source })?;
-    std::fs::rename(&tmp, path).map_err(|source| CheckpointError::Write { path: path.to_path_buf(), source })
+    let mut file = std::fs::File::create(&tmp).map_err(write_err(&tmp))?;
+    file.write_all(bytes).and_then(|()| file.sync_all()).map_err(write_err(&tmp))?;
+    drop(file);
+    std::fs::rename(&tmp, path).map_err(write_err(path))?;
+    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::File::open(dir).and_then(|d| d.sync_all()).map_err(write_err(dir))
 }
 
 /// Reads a checkpoint's record.
@@ -181,6 +202,12 @@ pub fn load(path: &Path, device: &Device) -> Result<(Network, CheckpointRecord),
     let record = load_record(path)?;
     record.network.validate().map_err(|message| CheckpointError::Record { path: record_path(path), message })?;
     let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
+    if let Some(expected) = record.weights_crc32 {
+        let found = crc32fast::hash(&bytes);
+        if found != expected {
+            return Err(CheckpointError::Torn { path: path.to_path_buf(), expected, found });
+        }
+    }
     let mut net = Network::new(&record.network, device, 0)?;
     load_bytes(&mut net, &bytes).map_err(|e| match e {
         CheckpointError::Format(m) => CheckpointError::Format(format!("{}: {m}", path.display())),

@@ -393,6 +393,7 @@ pub fn train(
             updates: learner.updates(),
             wall_time_s: started.elapsed().as_secs_f64(),
             evaluation,
+            weights_crc32: None,
         };
     let mut episodes = 0u64;
     // The budget is checked after each episode, so the last one is validated before the stop.

@@ -209,7 +209,8 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let record = common::record("social-astar", NetworkConfig::default(), serde_json::Value::Null);
     checkpoint::save(&path, &n, &record).unwrap();
     let (loaded, rec) = checkpoint::load(&path, &Device::Cpu).unwrap();
-    assert_eq!(rec, record);
+    assert!(rec.weights_crc32.is_some(), "the record names its weights");
+    assert_eq!(checkpoint::CheckpointRecord { weights_crc32: None, ..rec }, record);
     let mut b = StateBatch::new(7);
     b.push(&state(&PEOPLE));
     b.push(&state(&[]));
@@ -226,6 +227,25 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let small = Network::new(&NetworkConfig { head: vec![10], ..NetworkConfig::default() }, &Device::Cpu, 1).unwrap();
     let err = checkpoint::load_bytes(&mut other, &checkpoint::to_bytes(&small).unwrap()).unwrap_err().to_string();
     assert!(err.contains("head"), "{err}");
+}
+
+#[test]
+fn a_torn_checkpoint_pair_is_refused_with_the_file_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("latest.safetensors");
+    let record = common::record("social-astar", NetworkConfig::default(), serde_json::Value::Null);
+    checkpoint::save(&path, &net(), &record).unwrap();
+    // A crash between the two renames: the next weights are in place, the record is the old one.
+    let next = Network::new(&NetworkConfig::default(), &Device::Cpu, 12).unwrap();
+    checkpoint::write_durable(&path, &checkpoint::to_bytes(&next).unwrap()).unwrap();
+    let err = checkpoint::load(&path, &Device::Cpu).err().expect("a torn pair loaded").to_string();
+    assert!(err.contains("latest.safetensors") && err.contains("torn"), "{err}");
+    // Records written before the CRC existed still load.
+    let old = std::fs::read_to_string(checkpoint::record_path(&path)).unwrap();
+    let mut json: serde_json::Value = serde_json::from_str(&old).unwrap();
+    json.as_object_mut().unwrap().remove("weights_crc32");
+    std::fs::write(checkpoint::record_path(&path), json.to_string()).unwrap();
+    assert!(checkpoint::load(&path, &Device::Cpu).is_ok());
 }
 
 #[test]

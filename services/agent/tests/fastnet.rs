@@ -321,3 +321,42 @@ fn polyak_average_follows_the_online_weights_by_tau() {
     assert_eq!(off.averaged().params(), off.online().params());
     assert_eq!(off.online().params(), trainer.online().params());
 }
+
+#[test]
+fn a_restored_trainer_goes_on_exactly_as_the_one_that_saved() {
+    let mut rng = ChaCha8Rng::seed_from_u64(33);
+    let start = FastNet::from_network(&Network::new(&NetworkConfig::default(), &Device::Cpu, 4).unwrap()).unwrap();
+    let dqn = DqnConfig { polyak: 0.1, target_update: 3, ..DqnConfig::default() };
+    let batches: Vec<TransitionBatch> = (0..8).map(|_| transitions(16, 7, &mut rng)).collect();
+    let mut through = FastTrainer::new(start.clone(), TrainerConfig::from(&dqn));
+    for b in &batches[..5] {
+        through.update(b).unwrap();
+    }
+    let saved = through.state();
+    // A fresh trainer (another seed's weights) takes the state back, then both go on alike:
+    // the online, target and average weights, Adam's moments and the update count agree.
+    let other = FastNet::from_network(&Network::new(&NetworkConfig::default(), &Device::Cpu, 9).unwrap()).unwrap();
+    let mut resumed = FastTrainer::new(other, TrainerConfig::from(&dqn));
+    resumed.restore(saved.clone()).unwrap();
+    for b in &batches[5..] {
+        assert_eq!(through.update(b).unwrap(), resumed.update(b).unwrap());
+    }
+    assert_eq!(through.state(), resumed.state());
+    // Resuming the weights alone (what a checkpoint holds) is not the same run.
+    let mut weights_only = FastTrainer::new(start, TrainerConfig::from(&dqn));
+    weights_only
+        .set_online(&FastNet::from_network(&Network::new(&NetworkConfig::default(), &Device::Cpu, 4).unwrap()).unwrap())
+        .unwrap();
+    assert_ne!(weights_only.state(), through.state());
+    // A state of the wrong size or with a NaN is refused, and nothing changes.
+    let before = resumed.state();
+    let mut short = saved.clone();
+    short.adam_v.pop();
+    let e = resumed.restore(short).unwrap_err().to_string();
+    assert!(e.contains("adam_v"), "{e}");
+    let mut nan = saved;
+    nan.target[0] = f32::NAN;
+    let e = resumed.restore(nan).unwrap_err().to_string();
+    assert!(e.contains("target"), "{e}");
+    assert_eq!(resumed.state(), before);
+}

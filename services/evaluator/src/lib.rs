@@ -22,7 +22,7 @@ use socialstar_agent::checkpoint;
 use socialstar_agent::registry;
 use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{self as proto, keys, EvalLimits, EvalReply, EvalRequest, Weights, WeightsKind};
-use socialstar_runtime::{check_period, check_range, ShutdownListener};
+use socialstar_runtime::{check_period, check_range, Heartbeat, ShutdownListener};
 use socialstar_sim::env::{Env, EnvConfig};
 use socialstar_sim::eval::{evaluate, Metrics};
 use socialstar_sim::policy::Policy;
@@ -113,6 +113,8 @@ pub struct EvaluatorMetrics {
     pub requests: IntCounterVec,
     pub success_rate: GaugeVec,
     pub rejected: IntCounterVec,
+    /// Beaten by the main loop (its /healthz).
+    pub heartbeat: Heartbeat,
 }
 
 impl EvaluatorMetrics {
@@ -127,6 +129,7 @@ impl EvaluatorMetrics {
                 &["scenario", "policy"],
             )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
+            heartbeat: Heartbeat::register(registry)?,
         };
         registry.register(Box::new(m.requests.clone()))?;
         registry.register(Box::new(m.success_rate.clone()))?;
@@ -134,11 +137,14 @@ impl EvaluatorMetrics {
     }
 }
 
-/// Weights received from the learner: the last few online versions (what the workers act with,
-/// named by `weights_version`), and the newest Polyak average with the policy version it was
-/// taken at (what the checkpoints hold; only when the learner averages).
+/// Weights received from the learner, all of its newest run epoch: the last few online
+/// versions (what the workers act with, named by `weights_version`), and the newest Polyak
+/// average with the policy version it was taken at (what the checkpoints hold; only when the
+/// learner averages).
 #[derive(Debug, Default)]
 pub struct Received {
+    /// The learner's run epoch these are of (`Weights::epoch`).
+    pub epoch: u64,
     pub online: BTreeMap<u64, Arc<Vec<u8>>>,
     pub average: Option<(u64, Arc<Vec<u8>>)>,
 }
@@ -154,8 +160,19 @@ impl Received {
     }
 
     /// Stores received weights of `kind` (the kind the key carries); the online versions keep
-    /// the newest `keep`. Returns false for weights of another kind, which are not stored.
-    fn store(&mut self, kind: WeightsKind, w: Weights, keep: usize) -> bool {
+    /// the newest `keep`. A newer epoch (a restarted learner) replaces everything held, whatever
+    /// its versions. `Err` with the rejection reason: weights of another kind, or of an older
+    /// epoch than those held (a learner that has been replaced).
+    fn store(&mut self, kind: WeightsKind, w: Weights, keep: usize) -> Result<(), &'static str> {
+        if kind != w.kind || kind == WeightsKind::Target {
+            return Err("wrong_kind");
+        }
+        if w.epoch < self.epoch {
+            return Err("stale_epoch");
+        }
+        if w.epoch > self.epoch {
+            *self = Self { epoch: w.epoch, ..Self::default() };
+        }
         match (kind, w.kind) {
             (WeightsKind::Policy, WeightsKind::Policy) => {
                 self.online.insert(w.version, Arc::new(w.safetensors));
@@ -163,11 +180,14 @@ impl Received {
                     self.online.pop_first();
                 }
             }
-            // A restarted learner starts its versions over, so the last one received wins.
-            (WeightsKind::Average, WeightsKind::Average) => self.average = Some((w.version, Arc::new(w.safetensors))),
-            _ => return false,
+            (WeightsKind::Average, WeightsKind::Average) => {
+                if self.average.as_ref().is_none_or(|(v, _)| w.version >= *v) {
+                    self.average = Some((w.version, Arc::new(w.safetensors)));
+                }
+            }
+            _ => return Err("wrong_kind"),
         }
-        true
+        Ok(())
     }
 }
 
@@ -282,8 +302,8 @@ pub async fn run(
             .callback(move |sample| match proto::decode::<Weights>(&sample.payload().to_bytes()) {
                 Ok(w) => {
                     // (A poisoned store is no fault of the message.)
-                    if !store.lock().map_or(true, |mut received| received.store(kind, w, keep)) {
-                        rejected.with_label_values(&["weights", "wrong_kind"]).inc();
+                    if let Err(reason) = store.lock().map_or(Ok(()), |mut received| received.store(kind, w, keep)) {
+                        rejected.with_label_values(&["weights", reason]).inc();
                     }
                 }
                 Err(e) => rejected.with_label_values(&["weights", e.reason()]).inc(),
@@ -312,9 +332,14 @@ pub async fn run(
     // the periodic evaluation never wait behind one; the work is bounded by `max_agent_steps`.
     let permits = Arc::new(tokio::sync::Semaphore::new(cfg.settings.limits.max_concurrent));
     let mut queries = tokio::task::JoinSet::new();
+    // The periodic evaluation runs in its own task too, one at a time.
+    let mut periodic: Option<tokio::task::JoinHandle<()>> = None;
+    let mut pulse = tokio::time::interval(Duration::from_secs(1));
     loop {
+        metrics.heartbeat.beat();
         tokio::select! {
             _ = shutdown.wait() => break,
+            _ = pulse.tick() => {}
             Some(_) = queries.join_next(), if !queries.is_empty() => {}
             query = queryable.recv_async() => {
                 let Ok(query) = query else { break };
@@ -350,6 +375,9 @@ pub async fn run(
                 });
             }
             _ = ticker.tick(), if period.is_some() => {
+                if periodic.as_ref().is_some_and(|task| !task.is_finished()) {
+                    continue;
+                }
                 // What a checkpoint would hold now: the average if the learner sends one.
                 let newest = versions.lock().ok().and_then(|v| v.newest());
                 let Some((which, version, _)) = newest else { continue };
@@ -366,15 +394,16 @@ pub async fn run(
                     checkpoint: None,
                     weights_version: (which == WeightsKind::Policy).then_some(version),
                 };
-                let (c, v) = (cfg.clone(), versions.clone());
-                if let Ok(Ok(m)) = tokio::task::spawn_blocking(move || answer(&c, &v, &request)).await {
-                    metrics.success_rate.with_label_values(&[&m.scenario, &m.policy]).set(m.success_rate);
-                    if let Some(path) = &cfg.settings.log_path {
+                let (c, v, success) = (cfg.clone(), versions.clone(), metrics.success_rate.clone());
+                periodic = Some(tokio::task::spawn_blocking(move || {
+                    let Ok(m) = answer(&c, &v, &request) else { return };
+                    success.with_label_values(&[&m.scenario, &m.policy]).set(m.success_rate);
+                    if let Some(path) = &c.settings.log_path {
                         if let Err(e) = append_log(path, started.elapsed().as_secs_f64(), version, which, &m) {
                             tracing::warn!(error = %e, "could not write the evaluation log");
                         }
                     }
-                }
+                }));
             }
         }
     }
@@ -477,7 +506,8 @@ mod tests {
     fn broadcast_weights_serve_only_the_trained_policy() {
         // Bytes that fit no network: a policy run with them fails, which shows who used them.
         let junk = Arc::new(b"not safetensors".to_vec());
-        let v: Versions = Arc::new(Mutex::new(Received { online: BTreeMap::from([(7, junk.clone())]), average: None }));
+        let v: Versions =
+            Arc::new(Mutex::new(Received { online: BTreeMap::from([(7, junk.clone())]), ..Received::default() }));
         let cfg = config();
         assert_eq!(cfg.trained_policy(), "social-astar", "the default layout's policy");
         let e = answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap_err();
@@ -496,20 +526,39 @@ mod tests {
 
     #[test]
     fn each_key_stores_only_its_kind_and_the_online_versions_are_bounded() {
-        let w = |kind, version| Weights::new(kind, version, 0, 0, vec![version as u8]);
+        let w = |kind, version| Weights::new(kind, version, 0, 0, vec![version as u8]).in_epoch(10);
         let mut r = Received::default();
         for v in 1..=5 {
-            assert!(r.store(WeightsKind::Policy, w(WeightsKind::Policy, v), 3));
+            r.store(WeightsKind::Policy, w(WeightsKind::Policy, v), 3).unwrap();
         }
         assert_eq!(r.online.keys().copied().collect::<Vec<_>>(), [3, 4, 5]);
-        assert!(!r.store(WeightsKind::Policy, w(WeightsKind::Target, 9), 3));
-        assert!(!r.store(WeightsKind::Policy, w(WeightsKind::Average, 9), 3));
-        assert!(!r.store(WeightsKind::Average, w(WeightsKind::Policy, 9), 3));
+        assert_eq!(r.store(WeightsKind::Policy, w(WeightsKind::Target, 9), 3), Err("wrong_kind"));
+        assert_eq!(r.store(WeightsKind::Policy, w(WeightsKind::Average, 9), 3), Err("wrong_kind"));
+        assert_eq!(r.store(WeightsKind::Average, w(WeightsKind::Policy, 9), 3), Err("wrong_kind"));
         assert_eq!((r.online.len(), r.average.is_none()), (3, true));
-        assert!(r.store(WeightsKind::Average, w(WeightsKind::Average, 8), 3));
-        // A restarted learner's lower version still replaces the average.
-        assert!(r.store(WeightsKind::Average, w(WeightsKind::Average, 2), 3));
-        assert_eq!(r.newest().map(|(k, v, b)| (k, v, b[0])), Some((WeightsKind::Average, 2, 2)));
+        r.store(WeightsKind::Average, w(WeightsKind::Average, 8), 3).unwrap();
+        // Within an epoch, an average arriving late does not replace a newer one.
+        r.store(WeightsKind::Average, w(WeightsKind::Average, 2), 3).unwrap();
+        assert_eq!(r.newest().map(|(_, v, _)| v), Some(8));
+    }
+
+    #[test]
+    fn a_restarted_learner_replaces_what_was_held_and_a_replaced_one_is_refused() {
+        let w = |kind, epoch, version| Weights::new(kind, version, 0, 0, vec![version as u8]).in_epoch(epoch);
+        let mut r = Received::default();
+        for v in 1835..=1841 {
+            r.store(WeightsKind::Policy, w(WeightsKind::Policy, 1, v), 3).unwrap();
+        }
+        r.store(WeightsKind::Average, w(WeightsKind::Average, 1, 1840), 3).unwrap();
+        // The learner resumed from its 1500th version's checkpoint, in a new epoch: its lower
+        // versions are the newest weights, not stale ones to evict.
+        r.store(WeightsKind::Policy, w(WeightsKind::Policy, 2, 1500), 3).unwrap();
+        assert_eq!((r.epoch, r.online.keys().copied().collect::<Vec<_>>()), (2, vec![1500]));
+        assert!(r.average.is_none(), "the old learner's average is gone with it");
+        assert_eq!(r.newest().map(|(k, v, _)| (k, v)), Some((WeightsKind::Policy, 1500)));
+        // The old learner (a partitioned zombie) is refused.
+        assert_eq!(r.store(WeightsKind::Policy, w(WeightsKind::Policy, 1, 1842), 3), Err("stale_epoch"));
+        assert_eq!(r.online.keys().copied().collect::<Vec<_>>(), [1500]);
     }
 
     #[test]
@@ -560,6 +609,7 @@ mod tests {
         let v: Versions = Arc::new(Mutex::new(Received {
             online: BTreeMap::from([(7, good.clone())]),
             average: Some((7, junk.clone())),
+            epoch: 0,
         }));
         assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some((WeightsKind::Average, 7)));
         let e = answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap_err();
@@ -568,7 +618,7 @@ mod tests {
         assert_eq!(answer(&cfg, &v, &versioned).unwrap().policy, "social-astar");
         // The other way round, and with no average the newest online version.
         let v: Versions =
-            Arc::new(Mutex::new(Received { online: BTreeMap::from([(7, junk)]), average: Some((7, good)) }));
+            Arc::new(Mutex::new(Received { online: BTreeMap::from([(7, junk)]), average: Some((7, good)), epoch: 0 }));
         assert_eq!(answer(&cfg, &v, &request("paper_s1", "social-astar")).unwrap().policy, "social-astar");
         v.lock().unwrap().average = None;
         assert_eq!(v.lock().unwrap().newest().map(|(w, n, _)| (w, n)), Some((WeightsKind::Policy, 7)));

@@ -8,8 +8,12 @@
 //! `…/weights/target` — both with reliable, blocking delivery, since a dropped weights message
 //! would silently stall the workers — and every M updates (and at shutdown) a checkpoint. A
 //! checkpoint holds the Polyak average of the online network when `agent.dqn.polyak` > 0; the
-//! learner then publishes that average with it on `…/weights/average`, for the evaluator. On
-//! start it resumes from the latest checkpoint in its folder.
+//! learner then publishes that average with it on `…/weights/average`, for the evaluator. With
+//! each checkpoint it writes its whole state (state.rs), and on start it resumes from it: the
+//! same online, target and average weights, Adam's moments and versions, in a new run epoch
+//! (`Weights::epoch`) that tells receivers to take its weights whatever their version.
+
+mod state;
 
 use anyhow::{Context, Result};
 use prometheus::{Counter, Gauge, Histogram, HistogramOpts, IntCounter, IntCounterVec, IntGauge, Registry};
@@ -22,7 +26,7 @@ use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{
     self as proto, keys, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Weights, WeightsKind,
 };
-use socialstar_runtime::{check_range, ShutdownListener};
+use socialstar_runtime::{check_range, Heartbeat, ShutdownListener};
 use socialstar_sim::env::EnvConfig;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -118,11 +122,15 @@ pub struct LearnerMetrics {
     pub loss: Gauge,
     pub update_seconds: Histogram,
     pub weights_version: IntGauge,
+    /// The run epoch of this learner's weights (`Weights::epoch`).
+    pub epoch: IntGauge,
     pub policy_lag: Histogram,
     pub batch_wait_seconds: Counter,
     /// Batches whose loss or gradient was not finite: skipped, the weights untouched.
     pub skipped_batches: IntCounter,
     pub rejected: IntCounterVec,
+    /// Beaten by the update thread, also while it waits for batches (its /healthz).
+    pub heartbeat: Heartbeat,
 }
 
 impl LearnerMetrics {
@@ -137,6 +145,10 @@ impl LearnerMetrics {
             weights_version: IntGauge::new(
                 "socialstar_learner_weights_version",
                 "Version of the policy weights published",
+            )?,
+            epoch: IntGauge::new(
+                "socialstar_learner_epoch",
+                "Run epoch of the weights published (rises at each start)",
             )?,
             policy_lag: Histogram::with_opts(
                 HistogramOpts::new(
@@ -154,11 +166,13 @@ impl LearnerMetrics {
                 "Batches skipped because their loss or gradient was not finite",
             )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
+            heartbeat: Heartbeat::register(registry)?,
         };
         registry.register(Box::new(m.updates.clone()))?;
         registry.register(Box::new(m.loss.clone()))?;
         registry.register(Box::new(m.update_seconds.clone()))?;
         registry.register(Box::new(m.weights_version.clone()))?;
+        registry.register(Box::new(m.epoch.clone()))?;
         registry.register(Box::new(m.policy_lag.clone()))?;
         registry.register(Box::new(m.batch_wait_seconds.clone()))?;
         registry.register(Box::new(m.skipped_batches.clone()))?;
@@ -348,23 +362,33 @@ fn train_loop(
     let s = &cfg.settings;
     let device = socialstar_agent::Device::Cpu;
     let latest = checkpoint::latest(&s.checkpoint_dir);
-    let (save_net, resumed) = if latest.is_file() {
-        let (net, record) =
-            checkpoint::load(&latest, &device).with_context(|| format!("resuming from {}", latest.display()))?;
-        tracing::info!(checkpoint = %latest.display(), updates = record.updates, "resuming");
-        (net, Some(record))
-    } else {
-        (Network::new(&a.network, &device, a.train.seed)?, None)
-    };
+    let resumed = resume(cfg, &device)?;
+    let save_net = Network::new(&a.network, &device, a.train.seed)?;
     let mut learner = FastTrainer::new(FastNet::from_network(&save_net)?, TrainerConfig::from(&a.dqn));
+    let network_json = serde_json::to_string(&a.network)?;
+    let (mut policy_version, mut target_version, env_steps, last_epoch) = match resumed {
+        Resumed::State(st) => {
+            learner.restore(st.trainer).context("restoring the learner state")?;
+            (st.policy_version, st.target_version, st.env_steps, st.epoch)
+        }
+        Resumed::Weights(net, record) => {
+            learner.set_online(&FastNet::from_network(&net)?)?;
+            learner.sync_target();
+            learner.set_updates(record.updates);
+            (record.updates / s.publish_every, record.updates / a.dqn.target_update.max(1), record.env_steps, 0)
+        }
+        Resumed::Fresh => (0, 0, 0, 0),
+    };
+    // Above the last epoch, and above any earlier learner's (wall clock, ms), so receivers take
+    // these weights whatever their versions.
+    let epoch = (last_epoch + 1).max(proto::unix_ns_now() / 1_000_000);
+    tracing::info!(epoch, updates = learner.updates(), policy_version, "learner epoch");
+    metrics.weights_version.set(policy_version as i64);
+    metrics.epoch.set(epoch as i64);
+    version_out.store(policy_version, Ordering::Relaxed);
     let started = Instant::now();
-    let mut steps = StepCount::new(resumed.as_ref().map_or(0, |r| r.env_steps), started);
-    if let Some(r) = &resumed {
-        learner.set_updates(r.updates);
-    }
+    let mut steps = StepCount::new(env_steps, started);
     let publish_every = s.publish_every;
-    let mut policy_version = learner.updates() / publish_every;
-    let mut target_version = learner.updates() / a.dqn.target_update;
     let mut batch = TransitionBatch::with_layout(cfg.env.observed_humans, a.network.layout);
     let mut buf = Vec::new();
     let mut send =
@@ -376,11 +400,13 @@ fn train_loop(
             };
             net.write_into(&save_net)?;
             let bytes = checkpoint::to_bytes(&save_net)?;
-            proto::encode_into(&Weights::new(kind, version, learner.updates(), env_steps, bytes), buf);
+            let weights = Weights::new(kind, version, learner.updates(), env_steps, bytes).in_epoch(epoch);
+            proto::encode_into(&weights, buf);
             publish(kind, buf)
         };
-    // Checkpoints hold the Polyak average when it is on (what validation selects among).
-    let save = |learner: &FastTrainer, env_steps: u64| -> Result<()> {
+    // Checkpoints hold the Polyak average when it is on (what validation selects among); the
+    // state beside them, everything to resume from.
+    let save = |learner: &FastTrainer, env_steps: u64, versions: (u64, u64)| -> Result<()> {
         learner.averaged().write_into(&save_net)?;
         let record = CheckpointRecord {
             policy: a.network.layout.policy_name().into(),
@@ -394,18 +420,35 @@ fn train_loop(
             updates: learner.updates(),
             wall_time_s: started.elapsed().as_secs_f64(),
             evaluation: serde_json::Value::Null,
+            weights_crc32: None,
         };
         checkpoint::save(&latest, &save_net, &record)?;
-        Ok(())
+        let (policy_version, target_version) = versions;
+        let st = state::LearnerState {
+            network_json: network_json.clone(),
+            trainer: learner.state(),
+            policy_version,
+            target_version,
+            env_steps,
+            epoch,
+        };
+        state::save(&s.checkpoint_dir, &st)
     };
     // Workers act with the initial weights until the first update.
     send(WeightsKind::Policy, policy_version, &learner, steps.count, &mut buf)?;
+    let runtime = tokio::runtime::Handle::current();
     while !stop.load(Ordering::Relaxed) {
+        metrics.heartbeat.beat();
         let waited = Instant::now();
-        // The prefetch task exits on shutdown and drops its sender, which ends this wait.
-        let reply = rx.blocking_recv();
+        // Timed, so the heartbeat goes on while no batch comes. The prefetch task exits on
+        // shutdown and drops its sender, which ends this wait.
+        let reply = runtime.block_on(async { tokio::time::timeout(Duration::from_secs(1), rx.recv()).await });
         metrics.batch_wait_seconds.inc_by(waited.elapsed().as_secs_f64());
-        let Some(reply) = reply else { break };
+        let reply = match reply {
+            Ok(Some(reply)) => reply,
+            Ok(None) => break,
+            Err(_) => continue,
+        };
         feedback(Feedback::Taken)?;
         // A count no replay could have reached is a forged or corrupt reply: its batch goes too.
         if !steps.accept(reply.inserted_total, Instant::now()) {
@@ -462,7 +505,7 @@ fn train_loop(
         }
         let keep_now = s.keep_every > 0 && learner.updates() % s.keep_every == 0;
         if keep_now || (s.checkpoint_every > 0 && learner.updates() % s.checkpoint_every == 0) {
-            save(&learner, steps.count)?;
+            save(&learner, steps.count, (policy_version, target_version))?;
             // The evaluator evaluates what the checkpoints hold.
             if a.dqn.polyak > 0.0 {
                 send(WeightsKind::Average, policy_version, &learner, steps.count, &mut buf)?;
@@ -482,7 +525,44 @@ fn train_loop(
             break;
         }
     }
-    save(&learner, steps.count)
+    save(&learner, steps.count, (policy_version, target_version))
+}
+
+/// Where a learner starts from.
+enum Resumed {
+    /// Its whole state (state.rs).
+    State(state::LearnerState),
+    /// Only a checkpoint's weights (a folder written before learner states existed): the
+    /// average becomes the online and target networks, Adam starts from zero.
+    Weights(Network, Box<CheckpointRecord>),
+    Fresh,
+}
+
+/// What the checkpoint folder offers to resume from; a fallback is said.
+fn resume(cfg: &LearnerConfig, device: &socialstar_agent::Device) -> Result<Resumed> {
+    let dir = &cfg.settings.checkpoint_dir;
+    if let Some((st, from, fallback)) = state::load(dir)? {
+        if let Some(why) = fallback {
+            tracing::warn!(state = %from.display(), reason = %why, "the newest learner state does not read: resuming from the previous one");
+        }
+        let network_json = serde_json::to_string(&cfg.agent.network)?;
+        anyhow::ensure!(
+            st.network_json == network_json,
+            "{} is of another network ({}), not [agent.network] {network_json}; use another checkpoint_dir",
+            from.display(),
+            st.network_json
+        );
+        tracing::info!(state = %from.display(), updates = st.trainer.updates, policy_version = st.policy_version, "resuming");
+        return Ok(Resumed::State(st));
+    }
+    let latest = checkpoint::latest(dir);
+    if !latest.is_file() {
+        return Ok(Resumed::Fresh);
+    }
+    let (net, record) =
+        checkpoint::load(&latest, device).with_context(|| format!("resuming from {}", latest.display()))?;
+    tracing::warn!(checkpoint = %latest.display(), updates = record.updates, "no learner state: resuming from the checkpoint's weights only (Adam restarts)");
+    Ok(Resumed::Weights(net, Box::new(record)))
 }
 
 /// The cluster's environment steps as the replay counts them (`SampleReply::inserted_total`),
@@ -497,7 +577,7 @@ struct StepCount {
 impl StepCount {
     /// Transitions a replay can insert per second, 5× the fastest measured (BENCHMARKS.md).
     const MAX_RATE: f64 = 1e7;
-    /// Headroom for a replay restored from a snapshot ahead of the learner's checkpoint.
+    /// Headroom for a replay restored from its log ahead of the learner's checkpoint.
     const SLACK: u64 = 1 << 20;
 
     fn new(count: u64, at: Instant) -> Self {

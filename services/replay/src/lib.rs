@@ -8,19 +8,21 @@
 //! `…/replay/priorities`). A Reverb-style samples-per-insert limiter keeps the learner from
 //! overfitting a small memory (a query gets an empty batch, a stream waits, until enough new
 //! data has arrived); messages that do not decode, or whose worker id disagrees with their
-//! key, are counted and dropped.
+//! key, are counted and dropped. With `log_dir` set, every accepted batch is appended to a
+//! durable log before it counts as inserted (log.rs), and the memory is read back on start.
 
+mod log;
 mod memory;
-mod snapshot;
 mod sumtree;
 
+pub use log::ReplayLog;
 pub use memory::Memory;
 
 use anyhow::Result;
 use prometheus::{IntCounter, IntCounterVec, IntGauge, Registry};
 use serde::{Deserialize, Serialize};
 use socialstar_proto::{self as proto, keys, PriorityUpdate, SampleRequest, StreamDemand, TransitionBatch};
-use socialstar_runtime::{check_period, check_range, ShutdownListener};
+use socialstar_runtime::{check_period, check_range, Heartbeat, ShutdownListener};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use zenoh::qos::{CongestionControl, Reliability};
@@ -58,11 +60,13 @@ pub struct ReplaySettings {
     pub priority_beta: f64,
     /// ε added to every |δ| so that no transition becomes unreachable.
     pub priority_epsilon: f64,
-    /// Keep the memory in this file: restored on start, written every `snapshot_every_s` and
-    /// at shutdown (atomically). A file that does not load stops the start, untouched.
-    pub snapshot: Option<std::path::PathBuf>,
-    /// Seconds between snapshots while running (0 = only at shutdown).
-    pub snapshot_every_s: f64,
+    /// Keep the memory durable in this directory: every accepted batch is appended to a log
+    /// before it counts as inserted, and the memory is read back from it on start (log.rs). A
+    /// log that does not read stops the start, untouched; a torn tail is cut off and said.
+    pub log_dir: Option<std::path::PathBuf>,
+    /// Seconds between fsyncs of the log (0 = off: the kernel writes it back). A SIGKILL loses
+    /// nothing either way; this bounds what a power cut loses.
+    pub fsync_every_s: f64,
 }
 
 impl Default for ReplaySettings {
@@ -77,8 +81,8 @@ impl Default for ReplaySettings {
             priority_alpha: 0.6,
             priority_beta: 0.4,
             priority_epsilon: 1e-3,
-            snapshot: None,
-            snapshot_every_s: 300.0,
+            log_dir: None,
+            fsync_every_s: 1.0,
         }
     }
 }
@@ -94,7 +98,7 @@ impl ReplaySettings {
         check_range("priority_alpha", self.priority_alpha, 0.0..=1.0)?;
         check_range("priority_beta", self.priority_beta, 0.0..=1.0)?;
         check_range("priority_epsilon", self.priority_epsilon, 1e-12..=1e6)?;
-        check_period("snapshot_every_s", self.snapshot_every_s)
+        check_period("fsync_every_s", self.fsync_every_s)
     }
 }
 
@@ -115,7 +119,15 @@ pub struct ReplayMetrics {
     pub sampled: IntCounter,
     /// Priorities received from the learner (prioritized replay).
     pub priority_updates: IntCounter,
+    /// Transitions read back from the log at start.
+    pub restored: IntGauge,
+    /// Batches kept in memory but not made durable (the log could not be written).
+    pub log_failures: IntCounter,
+    /// Bytes the log holds on disk.
+    pub log_bytes: IntGauge,
     pub rejected: IntCounterVec,
+    /// Beaten by the serving loop (its /healthz).
+    pub heartbeat: Heartbeat,
 }
 
 impl ReplayMetrics {
@@ -128,8 +140,18 @@ impl ReplayMetrics {
                 "socialstar_replay_priority_updates_total",
                 "Transition priorities received from the learner",
             )?,
+            restored: IntGauge::new("socialstar_replay_restored", "Transitions read back from the log at start")?,
+            log_failures: IntCounter::new(
+                "socialstar_replay_log_failures_total",
+                "Transition batches stored in memory but not in the log (it could not be written)",
+            )?,
+            log_bytes: IntGauge::new("socialstar_replay_log_bytes", "Bytes the replay log holds on disk")?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
+            heartbeat: Heartbeat::register(registry)?,
         };
+        registry.register(Box::new(m.restored.clone()))?;
+        registry.register(Box::new(m.log_failures.clone()))?;
+        registry.register(Box::new(m.log_bytes.clone()))?;
         registry.register(Box::new(m.size.clone()))?;
         registry.register(Box::new(m.inserted.clone()))?;
         registry.register(Box::new(m.sampled.clone()))?;
@@ -194,20 +216,35 @@ pub async fn run(
     keys::check_name("id", &id)?;
     settings.validate().map_err(|m| anyhow::anyhow!("[cluster.replay]: {m}"))?;
     const SEED: u64 = 0x002e_91a7;
-    let memory = match &settings.snapshot {
-        Some(path) if path.exists() => {
-            let m = Memory::load(settings.clone(), SEED, path)?;
-            tracing::info!(snapshot = %path.display(), stored = m.len(), "replay restored");
-            metrics.size.set(m.len() as i64);
-            m
+    let fresh = Memory::new(settings.clone(), SEED);
+    let (memory, log) = match &settings.log_dir {
+        Some(dir) => {
+            let (log, restored) = ReplayLog::open(dir, fresh)?;
+            tracing::info!(
+                log = %dir.display(),
+                restored = restored.transitions,
+                stored = restored.memory.len(),
+                inserted_total = restored.memory.inserted(),
+                torn_bytes = restored.torn_bytes,
+                "replay restored from its log"
+            );
+            if restored.torn_bytes > 0 {
+                tracing::warn!(log = %dir.display(), bytes = restored.torn_bytes, "cut a torn record off the log's end");
+            }
+            metrics.restored.set(restored.transitions as i64);
+            metrics.size.set(restored.memory.len() as i64);
+            metrics.log_bytes.set(log.disk_bytes() as i64);
+            (restored.memory, Some(log))
         }
-        _ => Memory::new(settings.clone(), SEED),
+        None => (fresh, None),
     };
+    let log = Arc::new(Mutex::new(log));
     let memory = Arc::new(Mutex::new(memory));
     let demands: Arc<Mutex<Demands>> = Arc::default();
     // Wakes the serving loop when a stream may have something to send.
     let wake = Arc::new(tokio::sync::Notify::new());
-    let (mem, m, streams, woken) = (memory.clone(), metrics.clone(), demands.clone(), wake.clone());
+    let (mem, m, streams, woken, journal) =
+        (memory.clone(), metrics.clone(), demands.clone(), wake.clone(), log.clone());
     let _transitions = session
         .declare_subscriber(keys::transitions_all(run))
         .callback(move |sample| {
@@ -225,6 +262,17 @@ pub async fn run(
             }
             let Ok(mut mem) = mem.lock() else { return };
             let count = batch.items.len() as u64;
+            // Durable before it counts (under the memory's lock: the log's order is the ring's).
+            if let Ok(mut journal) = journal.lock() {
+                if let Some(log) = journal.as_mut() {
+                    if let Err(e) = log.append(&bytes, count, mem.inserted()) {
+                        m.log_failures.inc();
+                        if m.log_failures.get().is_power_of_two() {
+                            tracing::warn!(error = %format!("{e:#}"), failures = m.log_failures.get(), "the replay log cannot be written");
+                        }
+                    }
+                }
+            }
             for item in batch.items {
                 mem.insert(item.transition, batch.policy_version);
             }
@@ -277,14 +325,17 @@ pub async fn run(
         .map_err(|e| anyhow::anyhow!("declaring the liveliness token: {e}"))?;
     tracing::info!(run, capacity = settings.capacity, prioritized = settings.prioritized, "replay started");
     let mut buf = Vec::new();
-    let every = (settings.snapshot.is_some() && settings.snapshot_every_s > 0.0)
-        .then(|| std::time::Duration::from_secs_f64(settings.snapshot_every_s));
-    let mut snapshot_tick = tokio::time::interval(every.unwrap_or(std::time::Duration::from_secs(3600)));
-    snapshot_tick.tick().await;
+    let every = (settings.log_dir.is_some() && settings.fsync_every_s > 0.0)
+        .then(|| std::time::Duration::from_secs_f64(settings.fsync_every_s));
+    let mut sync_tick = tokio::time::interval(every.unwrap_or(std::time::Duration::from_secs(3600)));
+    sync_tick.tick().await;
+    let mut pulse = tokio::time::interval(std::time::Duration::from_secs(1));
     loop {
+        metrics.heartbeat.beat();
         tokio::select! {
             _ = shutdown.wait() => break,
-            _ = snapshot_tick.tick(), if every.is_some() => save_snapshot(&settings, &memory).await,
+            _ = pulse.tick() => {}
+            _ = sync_tick.tick(), if every.is_some() => sync_log(&log, &metrics).await,
             _ = wake.notified() => {
                 if serve_streams(run, &session, &memory, &demands, &metrics, &mut buf).await {
                     // More is owed and may be allowed: come back after the queries had a turn.
@@ -313,24 +364,30 @@ pub async fn run(
             }
         }
     }
-    save_snapshot(&settings, &memory).await;
+    if let Ok(mut journal) = log.lock() {
+        if let Some(log) = journal.as_mut() {
+            log.sync()?;
+        }
+    }
     Ok(())
 }
 
-/// Writes the snapshot, if one is configured, off the async threads; a failure is logged (the
-/// memory stays served) and the previous snapshot stays intact.
-async fn save_snapshot(settings: &ReplaySettings, memory: &Arc<Mutex<Memory>>) {
-    let Some(path) = settings.snapshot.clone() else { return };
-    let memory = memory.clone();
-    let saved = tokio::task::spawn_blocking(move || {
-        let m = memory.lock().map_err(|_| anyhow::anyhow!("poisoned memory lock"))?;
-        m.save(&path).map(|()| (path, m.len()))
-    })
-    .await;
-    match saved {
-        Ok(Ok((path, n))) => tracing::info!(snapshot = %path.display(), stored = n, "replay snapshot written"),
-        Ok(Err(e)) => tracing::warn!(error = %e, "could not write the replay snapshot"),
-        Err(_) => tracing::warn!("writing the replay snapshot failed unexpectedly"),
+/// fsyncs what the log took since the last time, off the async threads and without holding
+/// the lock that inserts take.
+async fn sync_log(log: &Arc<Mutex<Option<ReplayLog>>>, metrics: &ReplayMetrics) {
+    let (file, bytes) = match log.lock() {
+        Ok(mut journal) => match journal.as_mut() {
+            Some(log) => (log.take_unsynced(), log.disk_bytes()),
+            None => return,
+        },
+        Err(_) => return,
+    };
+    metrics.log_bytes.set(bytes as i64);
+    let Some(file) = file else { return };
+    match tokio::task::spawn_blocking(move || file.sync_data()).await {
+        Ok(Ok(())) => {}
+        Ok(Err(e)) => tracing::warn!(error = %e, "could not fsync the replay log"),
+        Err(_) => tracing::warn!("syncing the replay log failed unexpectedly"),
     }
 }
 

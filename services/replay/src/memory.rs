@@ -17,7 +17,7 @@ pub struct Memory {
     ids: Vec<u64>,
     pub(crate) head: usize,
     inserted: u64,
-    /// Transitions accepted before a restore (by the run the snapshot came from).
+    /// Transitions accepted before a restore (by the runs the log came from).
     pub(crate) offset: u64,
     pub(crate) sampled: u64,
     rng: ChaCha8Rng,
@@ -58,9 +58,15 @@ impl Memory {
         self.items.is_empty()
     }
 
-    /// Transitions accepted so far (including those of the run a snapshot came from).
+    /// Transitions accepted so far (including those of the runs the log was restored from).
     pub fn inserted(&self) -> u64 {
         self.offset + self.inserted
+    }
+
+    /// The stored transitions with their policy versions, oldest first.
+    pub fn ordered(&self) -> impl Iterator<Item = &(Transition, u64)> {
+        let (newer, older) = self.items.split_at(if self.items.len() < self.settings.capacity { 0 } else { self.head });
+        older.iter().chain(newer)
     }
 
     /// Stores one transition, overwriting the oldest once full.

@@ -12,7 +12,8 @@
 //! - [`load_toml`] — defaults → TOML file (or the embedded default), errors that name the file
 //!   and the key; [`check_range`] / [`check_period`] — the checks of the services' `validate()`.
 //! - [`init_tracing`] — `tracing` to stderr, filtered by `RUST_LOG` (default `info,zenoh=warn`).
-//! - [`serve_metrics`] / [`MetricsServer`] — Prometheus text on `GET /metrics`, `GET /healthz`.
+//! - [`serve_metrics`] / [`MetricsServer`] — Prometheus text on `GET /metrics`, `GET /healthz`
+//!   (503 once the service's [`Heartbeat`] is stale: its main loop has not gone round).
 //! - [`count_liveliness`] — a gauge of live liveliness tokens (the router's `workers_alive`).
 //! - [`shutdown_signal`], [`ShutdownTrigger`] / [`ShutdownListener`] — one process can stop many
 //!   services, and tests pass their own shutdown.
@@ -22,6 +23,8 @@
 //! from `socialstar-proto`.
 
 mod config;
+mod files;
+mod health;
 mod liveliness;
 mod metrics;
 mod net;
@@ -30,6 +33,8 @@ mod shutdown;
 mod telemetry;
 
 pub use config::{check_period, check_range, load_toml};
+pub use files::try_lock_exclusive;
+pub use health::Heartbeat;
 pub use liveliness::count_liveliness;
 pub use metrics::{register, rejected_messages, serve_metrics, MetricsServer, REJECTED_MESSAGES};
 pub use net::{

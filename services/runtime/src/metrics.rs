@@ -22,6 +22,8 @@ use prometheus::{Encoder as _, IntCounterVec, Opts, Registry, TextEncoder};
 use tokio::net::TcpListener;
 use tokio::task::JoinHandle;
 
+use crate::Heartbeat;
+
 /// Name of the counter of dropped messages (docs/prometheus.md).
 pub const REJECTED_MESSAGES: &str = "socialstar_rejected_messages_total";
 
@@ -63,17 +65,19 @@ pub struct MetricsServer {
 
 impl MetricsServer {
     /// Binds `addr` (port 0: the OS picks) and serves `registry` until `shutdown` completes:
-    /// `GET /metrics` (Prometheus text format 0.0.4), `GET /healthz` (`ok`), 404 otherwise.
+    /// `GET /metrics` (Prometheus text format 0.0.4), `GET /healthz` (`ok`, or 503 once
+    /// `health` has gone stale: the service's main loop has stopped going round), 404 otherwise.
     pub async fn start(
         addr: SocketAddr,
         registry: Registry,
+        health: Option<Heartbeat>,
         shutdown: impl Future<Output = ()> + Send + 'static,
     ) -> anyhow::Result<Self> {
         let listener =
             TcpListener::bind(addr).await.with_context(|| format!("cannot bind the metrics server to {addr}"))?;
         let local_addr = listener.local_addr().context("metrics server has no local address")?;
         tracing::info!(addr = %local_addr, "serving Prometheus metrics on http://{local_addr}/metrics");
-        let task = tokio::spawn(accept_loop(listener, registry, shutdown));
+        let task = tokio::spawn(accept_loop(listener, registry, health, shutdown));
         Ok(MetricsServer { local_addr, task })
     }
 
@@ -94,16 +98,22 @@ impl MetricsServer {
     }
 }
 
-/// [`MetricsServer::start`], returning the actually bound address and the server task.
+/// [`MetricsServer::start`] without a heartbeat, returning the actually bound address and the
+/// server task.
 pub async fn serve_metrics(
     addr: SocketAddr,
     registry: Registry,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> anyhow::Result<(SocketAddr, JoinHandle<()>)> {
-    Ok(MetricsServer::start(addr, registry, shutdown).await?.into_parts())
+    Ok(MetricsServer::start(addr, registry, None, shutdown).await?.into_parts())
 }
 
-async fn accept_loop(listener: TcpListener, registry: Registry, shutdown: impl Future<Output = ()> + Send) {
+async fn accept_loop(
+    listener: TcpListener,
+    registry: Registry,
+    health: Option<Heartbeat>,
+    shutdown: impl Future<Output = ()> + Send,
+) {
     let graceful = GracefulShutdown::new();
     let mut http = http1::Builder::new();
     http.timer(TokioTimer::new()).header_read_timeout(HEADER_READ_TIMEOUT);
@@ -112,9 +122,9 @@ async fn accept_loop(listener: TcpListener, registry: Registry, shutdown: impl F
         tokio::select! {
             accepted = listener.accept() => match accepted {
                 Ok((stream, _peer)) => {
-                    let registry = registry.clone();
+                    let (registry, health) = (registry.clone(), health.clone());
                     let service = service_fn(move |request| {
-                        let response = respond(&request, &registry);
+                        let response = respond(&request, &registry, health.as_ref());
                         async move { Ok::<_, Infallible>(response) }
                     });
                     let connection = graceful.watch(http.serve_connection(TokioIo::new(stream), service));
@@ -140,7 +150,7 @@ async fn accept_loop(listener: TcpListener, registry: Registry, shutdown: impl F
     tracing::debug!("metrics server stopped");
 }
 
-fn respond(request: &Request<Incoming>, registry: &Registry) -> Response<Full<Bytes>> {
+fn respond(request: &Request<Incoming>, registry: &Registry, health: Option<&Heartbeat>) -> Response<Full<Bytes>> {
     match (request.method(), request.uri().path()) {
         (&Method::GET, "/metrics") => {
             let encoder = TextEncoder::new();
@@ -153,7 +163,13 @@ fn respond(request: &Request<Incoming>, registry: &Registry) -> Response<Full<By
                 }
             }
         }
-        (&Method::GET, "/healthz") => text(StatusCode::OK, "ok\n", "text/plain"),
+        (&Method::GET, "/healthz") => match health {
+            Some(beat) if !beat.is_alive() => {
+                let stalled = format!("stalled: the main loop last went round {:.0} s ago\n", beat.age().as_secs_f64());
+                text(StatusCode::SERVICE_UNAVAILABLE, stalled, "text/plain")
+            }
+            _ => text(StatusCode::OK, "ok\n", "text/plain"),
+        },
         (_, "/metrics" | "/healthz") => {
             let mut response = text(StatusCode::METHOD_NOT_ALLOWED, "method not allowed\n", "text/plain");
             response.headers_mut().insert(ALLOW, HeaderValue::from_static("GET"));
@@ -189,6 +205,39 @@ mod tests {
         );
         let again = rejected_messages(&registry).unwrap_err();
         assert!(format!("{again:#}").contains(REJECTED_MESSAGES), "{again:#}");
+    }
+
+    /// GET `path` on `addr`: the status line and the body.
+    async fn get(addr: SocketAddr, path: &str) -> (String, String) {
+        let request = format!("GET {path} HTTP/1.0\r\nHost: x\r\n\r\n");
+        let out = tokio::task::spawn_blocking(move || {
+            use std::io::{Read, Write};
+            let mut s = std::net::TcpStream::connect(addr).unwrap();
+            s.write_all(request.as_bytes()).unwrap();
+            let mut out = String::new();
+            s.read_to_string(&mut out).unwrap();
+            out
+        })
+        .await
+        .unwrap();
+        let (head, body) = out.split_once("\r\n\r\n").unwrap();
+        (head.lines().next().unwrap().to_string(), body.to_string())
+    }
+
+    #[tokio::test]
+    async fn healthz_fails_once_the_main_loop_stops_going_round() {
+        let registry = Registry::new();
+        let (live, stalled) = (Heartbeat::register(&registry).unwrap(), Heartbeat::stalled());
+        let (_stop, listener) = crate::shutdown_channel();
+        let any = "127.0.0.1:0".parse().unwrap();
+        let ok = MetricsServer::start(any, registry.clone(), Some(live), listener.clone().wait_owned()).await.unwrap();
+        let hung = MetricsServer::start(any, registry, Some(stalled), listener.wait_owned()).await.unwrap();
+        assert_eq!(get(ok.local_addr(), "/healthz").await, ("HTTP/1.0 200 OK".into(), "ok\n".into()));
+        let (status, body) = get(hung.local_addr(), "/healthz").await;
+        assert!(status.contains("503") && body.starts_with("stalled"), "{status} {body}");
+        // /metrics still answers (what the hung service last counted).
+        let (status, body) = get(hung.local_addr(), "/metrics").await;
+        assert!(status.contains("200") && body.contains("socialstar_heartbeat_timestamp_seconds"), "{status} {body}");
     }
 
     #[test]

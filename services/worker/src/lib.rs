@@ -24,7 +24,7 @@ use socialstar_agent::dqn::Network;
 use socialstar_agent::fastnet::FastNet;
 use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{self as proto, keys, Transition, Weights, WeightsKind};
-use socialstar_runtime::{check_range, ShutdownListener};
+use socialstar_runtime::{check_range, Heartbeat, ShutdownListener};
 use socialstar_sim::env::{EnvConfig, JointState};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Condvar, Mutex};
@@ -116,11 +116,15 @@ pub struct WorkerMetrics {
     pub env_steps: IntCounter,
     pub episodes: IntCounterVec,
     pub weights_version: IntGauge,
+    /// The learner run epoch of the weights acting.
+    pub weights_epoch: IntGauge,
     pub decision_seconds: Histogram,
     /// Learner's publication to this worker acting with the weights (same-host clocks).
     pub weights_latency_seconds: Histogram,
     pub transitions_published: IntCounter,
     pub rejected: IntCounterVec,
+    /// Beaten by the simulation thread, also while it waits for the learner (its /healthz).
+    pub heartbeat: Heartbeat,
 }
 
 impl WorkerMetrics {
@@ -133,6 +137,10 @@ impl WorkerMetrics {
                 &["outcome"],
             )?,
             weights_version: IntGauge::new("socialstar_worker_weights_version", "Version of the policy acting")?,
+            weights_epoch: IntGauge::new(
+                "socialstar_worker_weights_epoch",
+                "Learner run epoch of the policy acting (changes when a restarted learner takes over)",
+            )?,
             decision_seconds: Histogram::with_opts(
                 HistogramOpts::new("socialstar_worker_decision_seconds", "Time to choose one action")
                     .buckets(vec![1e-4, 2.5e-4, 5e-4, 1e-3, 2e-3, 4e-3, 8e-3, 1.6e-2, 5e-2]),
@@ -149,10 +157,12 @@ impl WorkerMetrics {
                 "Transitions published to the replay",
             )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
+            heartbeat: Heartbeat::register(registry)?,
         };
         registry.register(Box::new(m.env_steps.clone()))?;
         registry.register(Box::new(m.episodes.clone()))?;
         registry.register(Box::new(m.weights_version.clone()))?;
+        registry.register(Box::new(m.weights_epoch.clone()))?;
         registry.register(Box::new(m.decision_seconds.clone()))?;
         registry.register(Box::new(m.weights_latency_seconds.clone()))?;
         registry.register(Box::new(m.transitions_published.clone()))?;
@@ -227,9 +237,10 @@ pub async fn run(
             if w.kind != WeightsKind::Policy {
                 return rejected.with_label_values(&["weights", "wrong_kind"]).inc();
             }
-            // Newer wins; an older one arriving late is dropped unread.
-            let version = w.version;
-            let newer = |slot: &Option<Received>| slot.as_ref().is_none_or(|old| version > old.header.version);
+            // Newer (epoch, version) wins: a restarted learner's epoch is higher whatever its
+            // version. An older one arriving late is dropped unread.
+            let order = w.order();
+            let newer = |slot: &Option<Received>| slot.as_ref().is_none_or(|old| order > old.header.order());
             if !sink.weights.lock().is_ok_and(|slot| newer(&slot)) {
                 return;
             }

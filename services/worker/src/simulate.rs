@@ -244,10 +244,10 @@ pub(crate) fn simulate(
                 // Imitation then TD: the first policy episode waits for the learner's regression.
                 if cfg.settings.demonstration_episodes > 0 {
                     let need = cfg.settings.demonstration_updates;
-                    wait_for_learner(inbox, stop, &mut learner_updates, |u| u >= need);
+                    wait_for_learner(inbox, stop, metrics, &mut learner_updates, |u| u >= need);
                 }
                 if let Some(ready) = throttle.gate(global_steps, learner_updates) {
-                    wait_for_learner(inbox, stop, &mut learner_updates, ready);
+                    wait_for_learner(inbox, stop, metrics, &mut learner_updates, ready);
                 }
                 if stop.load(Ordering::Relaxed) {
                     break;
@@ -259,6 +259,7 @@ pub(crate) fn simulate(
                 global_steps = w.header.env_steps;
                 learner_updates = learner_updates.max(w.header.learner_step);
                 metrics.weights_version.set(version as i64);
+                metrics.weights_epoch.set(w.header.epoch as i64);
                 metrics.weights_latency_seconds.observe(w.header.age_seconds());
             }
             let epsilon = a.train.epsilon.at(global_steps);
@@ -266,6 +267,7 @@ pub(crate) fn simulate(
             actors.policy.epsilon = epsilon;
             actors.policy.safe_exploration = a.train.epsilon.safe;
             let done = slot.step(&mut actors, &mut outbox);
+            metrics.heartbeat.beat();
             global_steps += 1;
             let sent = outbox.flush(done, publish_transitions)?;
             metrics.transitions_published.inc_by(sent as u64);
@@ -297,8 +299,15 @@ pub(crate) fn simulate(
 /// Blocks until `ready(learner updates)` or shutdown, reading the learner's update count from
 /// the newest weights in the inbox (without taking them). Timed, so that a shutdown is noticed
 /// while no weights arrive.
-fn wait_for_learner(inbox: &Inbox, stop: &AtomicBool, updates: &mut u64, ready: impl Fn(u64) -> bool) {
+fn wait_for_learner(
+    inbox: &Inbox,
+    stop: &AtomicBool,
+    metrics: &WorkerMetrics,
+    updates: &mut u64,
+    ready: impl Fn(u64) -> bool,
+) {
     while !ready(*updates) && !stop.load(Ordering::Relaxed) {
+        metrics.heartbeat.beat();
         let Ok(guard) = inbox.weights.lock() else { return };
         if let Some(w) = guard.as_ref() {
             *updates = (*updates).max(w.header.learner_step);

@@ -39,6 +39,10 @@ pub enum FastNetError {
     /// and Adam's moments are as they were.
     #[error("fastnet: non-finite loss ({loss}) or gradient norm ({grad_norm}) at update {updates}: update skipped")]
     NonFinite { loss: f32, grad_norm: f64, updates: u64 },
+    #[error("fastnet: the saved trainer state's `{part}` holds {found} parameters, the network has {expected}")]
+    StateLength { part: &'static str, expected: usize, found: usize },
+    #[error("fastnet: the saved trainer state's `{0}` holds a non-finite value")]
+    NonFiniteState(&'static str),
     #[error("fastnet: poisoned weights lock")]
     PoisonedLock,
     /// Reading or writing the candle variables failed (a dtype or shape candle refused).

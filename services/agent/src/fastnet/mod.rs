@@ -38,4 +38,4 @@ mod trainer;
 
 pub use error::FastNetError;
 pub use net::{FastNet, Workspace};
-pub use trainer::{FastTrainer, TrainerConfig};
+pub use trainer::{FastTrainer, TrainerConfig, TrainerState};

@@ -36,6 +36,20 @@ impl From<&DqnConfig> for TrainerConfig {
     }
 }
 
+/// Everything a [`FastTrainer`] has learned, for a resume that goes on exactly where it stopped:
+/// the online, target and averaged parameters (laid out as [`FastNet::params`]), Adam's
+/// moments and step count, and the update count.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct TrainerState {
+    pub online: Vec<f32>,
+    pub target: Vec<f32>,
+    pub averaged: Option<Vec<f32>>,
+    pub adam_m: Vec<f32>,
+    pub adam_v: Vec<f32>,
+    pub adam_steps: u64,
+    pub updates: u64,
+}
+
 /// The learner on [`FastNet`]: online and target networks, Adam moments, and the buffers of one
 /// update, equivalent to [`Learner::update`] (candle's AdamW with weight decay 0).
 #[derive(Debug, Clone)]
@@ -142,6 +156,49 @@ impl FastTrainer {
     /// Sets the update counter (after loading a checkpoint).
     pub fn set_updates(&mut self, updates: u64) {
         self.updates = updates;
+    }
+
+    /// What this trainer has learned ([`Self::restore`] takes it back).
+    pub fn state(&self) -> TrainerState {
+        TrainerState {
+            online: self.online.params.clone(),
+            target: self.target.params.clone(),
+            averaged: self.averaged.as_ref().map(|a| a.params.clone()),
+            adam_m: self.m.clone(),
+            adam_v: self.v.clone(),
+            adam_steps: self.adam_steps,
+            updates: self.updates,
+        }
+    }
+
+    /// Takes back a [`Self::state`] of a trainer of the same architecture, after checking every
+    /// length and value; on error nothing has changed. Without an average in `state` (it was
+    /// saved with `polyak` 0) the average restarts from the online weights.
+    pub fn restore(&mut self, state: TrainerState) -> Result<(), FastNetError> {
+        let n = self.online.params.len();
+        let parts = [
+            ("online", Some(&state.online)),
+            ("target", Some(&state.target)),
+            ("averaged", state.averaged.as_ref()),
+            ("adam_m", Some(&state.adam_m)),
+            ("adam_v", Some(&state.adam_v)),
+        ];
+        for (part, values) in parts {
+            let Some(values) = values else { continue };
+            if values.len() != n {
+                return Err(FastNetError::StateLength { part, expected: n, found: values.len() });
+            }
+            if !values.iter().all(|x| x.is_finite()) {
+                return Err(FastNetError::NonFiniteState(part));
+            }
+        }
+        self.online.params = state.online;
+        self.target.params = state.target;
+        if let Some(avg) = self.averaged.as_mut() {
+            avg.params = state.averaged.unwrap_or_else(|| self.online.params.clone());
+        }
+        (self.m, self.v, self.adam_steps, self.updates) = (state.adam_m, state.adam_v, state.adam_steps, state.updates);
+        Ok(())
     }
 
     /// θ⁻ ← θ.

@@ -20,5 +20,6 @@ pub fn record(policy: &str, network: NetworkConfig, config: serde_json::Value) -
         updates: 4,
         wall_time_s: 5.0,
         evaluation: serde_json::Value::Null,
+        weights_crc32: None,
     }
 }
