@@ -10,8 +10,16 @@
 //! | `socialstar/<run>/weights/target`     | the target network                     | binary `Weights` |
 //! | `socialstar/<run>/weights/average`    | the Polyak average (what checkpoints hold) | binary `Weights` |
 //! | `socialstar/<run>/replay/sample`      | queryable: n transitions               | binary `SampleRequest` → `SampleReply` |
+//! | `socialstar/<run>/replay/priorities`  | \|TD error\|s for prioritized replay   | binary `PriorityUpdate` |
+//! | `socialstar/<run>/replay/demand`      | a learner's stream demand              | binary `StreamDemand` |
+//! | `socialstar/<run>/replay/stream/<learner>` | batches streamed to one learner   | binary `SampleReply` |
 //! | `socialstar/<run>/eval`               | queryable: an evaluation               | JSON `EvalRequest` → `EvalReply` |
 //! | `socialstar/<run>/alive/<service>/<id>` | liveliness tokens                    | none |
+//!
+//! [`FAMILIES`] lists every key family with the functions that build it and who puts,
+//! subscribes, queries, answers or holds tokens on it ([`Role`], [`Access`]): the one table
+//! the secure profile's access control (`deploy/secure/acl.json5`) is tested against
+//! (`tests/secure.rs` walks it), and a unit test fails when a key function is in no family.
 //!
 //! Names (`<run>`, `<worker>`, `<service>`, `<id>`) are checked once, where they enter a
 //! service (its `--run` flag, its worker id), with [`check_name`]; the key functions then take
@@ -229,6 +237,217 @@ pub fn alive_all(run: &str) -> String {
     format!("{PREFIX}/{run}/alive/**")
 }
 
+// ---------------------------------------------------------------------------------------------
+// Who uses which key: the table the secure profile's ACL is checked against
+
+/// A party of the cluster as the secure profile's access control sees it
+/// (`deploy/secure/acl.json5`): each is a Zenoh user with a client certificate of the same
+/// name, except that every worker replica has an identity of its own (`worker-<k>`) and
+/// [`Role::Router`] is the router's own in-process session, which its ACL does not filter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Role {
+    /// The router's own session (`socialstar router` counts the workers' tokens).
+    Router,
+    /// A simulator worker.
+    Worker,
+    /// The DDQN learner.
+    Learner,
+    /// The replay memory.
+    Replay,
+    /// The evaluator.
+    Evaluator,
+    /// A person or tool outside the cluster: `socialstar query`, a dashboard, a training
+    /// monitor such as `socialstar train`'s progress line. Only asks and watches.
+    Operator,
+}
+
+impl Role {
+    /// Every role, in a fixed order.
+    pub const ALL: [Role; 6] =
+        [Role::Router, Role::Worker, Role::Learner, Role::Replay, Role::Evaluator, Role::Operator];
+
+    /// The role's name: its Zenoh user and certificate name in the secure profile (a worker's
+    /// identities are `worker-<k>`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Router => "router",
+            Role::Worker => "worker",
+            Role::Learner => "learner",
+            Role::Replay => "replay",
+            Role::Evaluator => "evaluator",
+            Role::Operator => "operator",
+        }
+    }
+}
+
+/// What a role does with the keys of a family.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Access {
+    /// Publishes samples (a put).
+    Put,
+    /// Declares a subscriber and receives what is put.
+    Subscribe,
+    /// Sends queries and receives the replies.
+    Query,
+    /// Declares a queryable and replies to the queries.
+    Answer,
+    /// Declares a liveliness token.
+    Token,
+    /// Declares a liveliness subscriber, which sees tokens appear and vanish.
+    WatchTokens,
+}
+
+impl Access {
+    /// Whether this access sends something a party of the other kind receives (put, answer,
+    /// token), rather than receiving it.
+    pub fn sends(self) -> bool {
+        matches!(self, Access::Put | Access::Answer | Access::Token)
+    }
+}
+
+/// One family of keys: its layout, the functions that build its keys, and who uses them how.
+/// [`FAMILIES`] lists them all; `tests/secure.rs` walks it against the router's ACL, so a key
+/// without an ACL rule fails that test, and a unit test below fails when a key function of
+/// this module is in no family.
+#[derive(Debug, Clone, Copy)]
+pub struct KeyFamily {
+    /// The layout, `<...>` standing for a name, e.g. `socialstar/<run>/transitions/<worker>`.
+    pub layout: &'static str,
+    /// The functions of this module that build keys of the family: the key itself and the
+    /// wildcards that match it.
+    pub builders: &'static [&'static str],
+    /// A concrete key of the family for `run`, whose variable level (if it has one) is
+    /// `name`; both must pass [`check_name`].
+    pub key: fn(run: &str, name: &str) -> String,
+    /// The variable level is the sender's own name: a worker publishes and declares its token
+    /// under its own id, and the secure profile allows each worker identity only its own.
+    pub own_name: bool,
+    /// Every use of the family by a party of the cluster.
+    pub uses: &'static [(Role, Access)],
+}
+
+impl KeyFamily {
+    /// Whether `role` has `access` to this family.
+    pub fn allows(&self, role: Role, access: Access) -> bool {
+        self.uses.contains(&(role, access))
+    }
+}
+
+/// Every key family of the cluster and who uses it (docs/wire.md's key table).
+pub const FAMILIES: &[KeyFamily] = &[
+    KeyFamily {
+        layout: "socialstar/<run>/transitions/<worker>",
+        builders: &["transitions", "transitions_all"],
+        key: |run, worker| transitions(run, worker),
+        own_name: true,
+        uses: &[(Role::Worker, Access::Put), (Role::Replay, Access::Subscribe)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/episodes/<worker>",
+        builders: &["episodes", "episodes_all"],
+        key: |run, worker| episodes(run, worker),
+        own_name: true,
+        uses: &[(Role::Worker, Access::Put), (Role::Operator, Access::Subscribe)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/weights/policy",
+        builders: &["weights_policy", "weights_all"],
+        key: |run, _| weights_policy(run),
+        own_name: false,
+        uses: &[
+            (Role::Learner, Access::Put),
+            (Role::Worker, Access::Subscribe),
+            (Role::Evaluator, Access::Subscribe),
+            (Role::Operator, Access::Subscribe),
+        ],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/weights/target",
+        builders: &["weights_target", "weights_all"],
+        key: |run, _| weights_target(run),
+        own_name: false,
+        uses: &[(Role::Learner, Access::Put), (Role::Operator, Access::Subscribe)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/weights/average",
+        builders: &["weights_average", "weights_all"],
+        key: |run, _| weights_average(run),
+        own_name: false,
+        uses: &[
+            (Role::Learner, Access::Put),
+            (Role::Evaluator, Access::Subscribe),
+            (Role::Operator, Access::Subscribe),
+        ],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/replay/sample",
+        builders: &["replay_sample"],
+        key: |run, _| replay_sample(run),
+        own_name: false,
+        uses: &[(Role::Replay, Access::Answer), (Role::Learner, Access::Query)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/replay/priorities",
+        builders: &["replay_priorities"],
+        key: |run, _| replay_priorities(run),
+        own_name: false,
+        uses: &[(Role::Learner, Access::Put), (Role::Replay, Access::Subscribe)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/replay/demand",
+        builders: &["replay_demand"],
+        key: |run, _| replay_demand(run),
+        own_name: false,
+        uses: &[(Role::Learner, Access::Put), (Role::Replay, Access::Subscribe)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/replay/stream/<learner>",
+        builders: &["replay_stream"],
+        key: |run, learner| replay_stream(run, learner),
+        own_name: false,
+        uses: &[(Role::Replay, Access::Put), (Role::Learner, Access::Subscribe)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/eval",
+        builders: &["eval"],
+        key: |run, _| eval(run),
+        own_name: false,
+        uses: &[(Role::Evaluator, Access::Answer), (Role::Operator, Access::Query)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/alive/worker/<worker>",
+        builders: &["alive", "alive_service", "alive_all"],
+        key: |run, worker| alive(run, "worker", worker),
+        own_name: true,
+        uses: &[
+            (Role::Worker, Access::Token),
+            (Role::Router, Access::WatchTokens),
+            (Role::Operator, Access::WatchTokens),
+        ],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/alive/learner/<id>",
+        builders: &["alive", "alive_service", "alive_all"],
+        key: |run, id| alive(run, "learner", id),
+        own_name: false,
+        uses: &[(Role::Learner, Access::Token), (Role::Operator, Access::WatchTokens)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/alive/replay/<id>",
+        builders: &["alive", "alive_service", "alive_all"],
+        key: |run, id| alive(run, "replay", id),
+        own_name: false,
+        uses: &[(Role::Replay, Access::Token), (Role::Operator, Access::WatchTokens)],
+    },
+    KeyFamily {
+        layout: "socialstar/<run>/alive/evaluator/<id>",
+        builders: &["alive", "alive_service", "alive_all"],
+        key: |run, id| alive(run, "evaluator", id),
+        own_name: false,
+        uses: &[(Role::Evaluator, Access::Token), (Role::Operator, Access::WatchTokens)],
+    },
+];
+
 /// A received key, taken apart.
 struct Parsed<'a> {
     run: &'a str,
@@ -326,6 +545,92 @@ mod tests {
         assert_eq!(worker_of(&alive(run, "worker", "w1")), None);
         assert_eq!(run_of(&eval(run)), Some(run));
         assert_eq!(run_of("elsewhere/eval"), None);
+    }
+
+    /// The key functions of this module: every `pub fn` above the tests that returns a key.
+    fn key_builders() -> Vec<&'static str> {
+        let source = include_str!("keys.rs");
+        let code = &source[..source.find("#[cfg(test)]").expect("the tests module")];
+        code.lines()
+            .filter_map(|l| l.trim_start().strip_prefix("pub fn "))
+            .filter(|l| l.contains("-> String"))
+            .filter_map(|l| l.split('(').next())
+            .collect()
+    }
+
+    #[test]
+    fn every_key_function_is_in_a_family() {
+        let builders = key_builders();
+        // The scan itself: it sees the functions it must (a change of layout would blind it).
+        for f in ["transitions", "transitions_all", "weights_policy", "replay_stream", "eval", "alive_all"] {
+            assert!(builders.contains(&f), "the scan missed {f}: {builders:?}");
+        }
+        for b in &builders {
+            assert!(
+                FAMILIES.iter().any(|f| f.builders.contains(b)),
+                "keys::{b} builds a key that no entry of keys::FAMILIES describes: add one (who puts, \
+                 subscribes, queries, answers), and the ACL rules tests/secure.rs will then ask for"
+            );
+        }
+        for f in FAMILIES {
+            for b in f.builders {
+                assert!(builders.contains(b), "{}: keys::{b} is not a key function of this module", f.layout);
+            }
+        }
+    }
+
+    #[test]
+    fn families_are_exact_and_used_both_ways() {
+        let run = "r1";
+        let mut layouts = std::collections::HashSet::new();
+        for f in FAMILIES {
+            assert!(layouts.insert(f.layout), "{} is listed twice", f.layout);
+            let key = (f.key)(run, "n1");
+            assert_ne!(kind_of(&key), "unknown", "{}: {key} does not parse", f.layout);
+            assert_eq!(run_of(&key), Some(run));
+            // The key is the layout with its names filled in.
+            let mut levels = f.layout.split('/').zip(key.split('/'));
+            assert!(levels.all(|(l, k)| if l == "<run>" {
+                k == run
+            } else if l.starts_with('<') {
+                k == "n1"
+            } else {
+                l == k
+            }));
+            assert_eq!(f.layout.split('/').count(), key.split('/').count(), "{}: {key}", f.layout);
+            if f.own_name {
+                assert!(key.ends_with("/n1"), "{}: the own name is the last level", f.layout);
+            }
+            // Someone sends on it and someone receives: the ACL walk has something to observe.
+            assert!(f.uses.iter().any(|(_, a)| a.sends()), "{}: nobody sends", f.layout);
+            assert!(f.uses.iter().any(|(_, a)| !a.sends()), "{}: nobody receives", f.layout);
+            let pairs = [
+                (Access::Put, Access::Subscribe),
+                (Access::Answer, Access::Query),
+                (Access::Token, Access::WatchTokens),
+            ];
+            for (role, access) in f.uses {
+                let partner = pairs.iter().find_map(|&(s, r)| {
+                    if s == *access {
+                        Some(r)
+                    } else if r == *access {
+                        Some(s)
+                    } else {
+                        None
+                    }
+                });
+                let partner = partner.expect("every access has a partner");
+                assert!(
+                    f.uses.iter().any(|(_, a)| *a == partner),
+                    "{}: {role:?} has {access:?}, but nobody has {partner:?}",
+                    f.layout
+                );
+            }
+        }
+        // Every kind kind_of knows has a family (but `unknown`).
+        for kind in KINDS.iter().filter(|k| **k != "unknown") {
+            assert!(FAMILIES.iter().any(|f| kind_of(&(f.key)(run, "n1")) == *kind), "no family of kind {kind}");
+        }
     }
 
     #[test]
