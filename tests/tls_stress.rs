@@ -50,14 +50,14 @@ fn tls_links_survive_full_duplex_traffic_and_strangers() {
     let tmp = tempfile::tempdir().unwrap();
     let sec = tmp.path().join("secure");
     make_certs(&sec);
-    let cfg = |name: &str| -> PathBuf { sec.join(format!("{name}.json5")) };
+    let cfg = |name: &str| -> PathBuf { sec.join(name).join(format!("{name}.json5")) };
     let stranger = tmp.path().join("stranger.json5");
-    let ca = sec.join("ca.pem");
+    let ca = sec.join("operator/ca.pem");
     let tls = format!(
         "root_ca_certificate: {:?}, enable_mtls: true, connect_certificate: {:?}, connect_private_key: {:?}",
         ca,
-        sec.join("operator.pem"),
-        sec.join("operator-key.pem")
+        sec.join("operator/operator.pem"),
+        sec.join("operator/operator-key.pem")
     );
     std::fs::write(
         &stranger,
@@ -77,13 +77,14 @@ fn tls_links_survive_full_duplex_traffic_and_strangers() {
             .find(|e| e.starts_with("tls/127.0.0.1:"))
             .expect("a TLS endpoint");
         eprintln!("[tls stress] router at {endpoint}, {secs} s");
-        let worker = open(&cfg("worker"), Some(&endpoint), None).await.expect("worker");
+        let worker = open(&cfg("worker-1"), Some(&endpoint), None).await.expect("worker");
         let learner = open(&cfg("learner"), Some(&endpoint), None).await.expect("learner");
         let replay = open(&cfg("replay"), Some(&endpoint), None).await.expect("replay");
 
         let (to_worker, to_replay) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
         let weights = "socialstar/stress/weights/policy";
-        let transitions = "socialstar/stress/transitions/w1";
+        // (worker-1's identity may publish under its own id only)
+        let transitions = "socialstar/stress/transitions/worker-1";
         let c = to_worker.clone();
         let _s1 = worker
             .declare_subscriber(weights)
