@@ -24,9 +24,12 @@ ENV RUST_LOG=info,zenoh=warn NO_COLOR=1 \
 COPY configs/ /opt/socialstar/configs/
 COPY deploy/cluster.toml /opt/socialstar/cluster.toml
 # The deployment's configuration: the tuned defaults plus the services' [cluster.*] settings.
+# /data (a volume the replay, learner and evaluator share, each as a uid of its own in group
+# socialstar; deploy/docker-compose.yml) is group-writable and sticky, so each may create its
+# files there and none may delete or rename another's.
 RUN groupadd --system --gid 10001 socialstar \
  && useradd --system --uid 10001 --gid 10001 --home-dir /data --no-create-home --shell /usr/sbin/nologin socialstar \
- && mkdir -p /data && chown socialstar:socialstar /data \
+ && mkdir -p /data && chown socialstar:socialstar /data && chmod 1775 /data \
  && cat /opt/socialstar/configs/default.toml /opt/socialstar/cluster.toml > /opt/socialstar/deploy.toml
 WORKDIR /data
 USER socialstar
