@@ -32,7 +32,8 @@
 # name, localhost, 127.0.0.1) and <name>.json5 (its zenoh config; mode client but for the
 # router); router/ also holds credentials.txt (the user:password dictionary) and its config
 # embeds the ACL. Beside them, compose.workers.yml: one compose service per worker identity
-# (worker-secure-1 …), to pass after deploy/docker-compose.yml:
+# (worker-secure-1 …, extending the main file's worker-secure, which it names by its absolute
+# path: make it again if the repository moves), to pass after deploy/docker-compose.yml:
 #
 #   docker compose -f deploy/docker-compose.yml -f DIR/compose.workers.yml --profile secure up -d
 set -euo pipefail
