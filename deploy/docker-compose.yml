@@ -42,9 +42,10 @@
 # release is owned by uid 10001: README.md's deploy section says how to hand it over.
 #
 # Memory limits (override each with the variable named), sized from what deploy/test-compose.sh
-# measured (BENCHMARKS.md, "Compose: hardening, faults, recovery"): anonymous memory / peak
-# charge with page cache, 5 workers, the replay full (50 000 transitions): router 5 / 26 MiB,
-# replay 21 / 44, learner 7 / 32, evaluator 6 / 30, each worker 7 / 31, Prometheus 16 / 54.
+# measured (BENCHMARKS.md, "Compose: hardening, faults, recovery"; its Compose 1.29 run):
+# anonymous memory / peak charge with page cache, 5 workers, the replay full (50 000
+# transitions): router 5 / 26 MiB, replay 21 / 44, learner 7 / 32, evaluator 6 / 30, each
+# worker 7 / 31, Prometheus 16 / 54.
 # Limits are ~10× the peak: router 256m, replay 512m, learner 512m, worker 256m; the evaluator
 # 1g (a query may build grids of up to its limits' 4 000 000 cells, two at once), Prometheus
 # 1g (15 days of series), Grafana 512m (not measured here: its image cannot be pulled). A
