@@ -1,7 +1,8 @@
 //! Transitions into the replay over Zenoh on loopback, codec cost included: a synthetic
 //! producer encodes and publishes batches of 64 transitions (7 humans each) as fast as the
 //! reliable, blocking publisher lets it; the replay service decodes, checks and stores them.
-//! Measured: transitions stored per second, peer to peer and through a router.
+//! Measured: transitions stored per second, peer to peer and through a router, each without
+//! and with the durable log (`log_dir` in a temporary folder, fsync every second).
 //!
 //! `cargo bench -p socialstar-replay --bench throughput [-- SECONDS]`
 
@@ -29,7 +30,7 @@ fn batch() -> TransitionBatch {
     }
 }
 
-async fn measure(via_router: bool, seconds: f64) -> anyhow::Result<f64> {
+async fn measure(via_router: bool, logged: bool, seconds: f64) -> anyhow::Result<f64> {
     let listen =
         ZenohArgs { listen: vec!["tcp/127.0.0.1:0".into()], no_multicast_scouting: true, ..ZenohArgs::default() };
     let (router, hub) = if via_router {
@@ -50,7 +51,9 @@ async fn measure(via_router: bool, seconds: f64) -> anyhow::Result<f64> {
     let registry = Registry::new();
     let metrics = ReplayMetrics::register(&registry)?;
     let (trigger, shutdown) = shutdown_channel();
-    let settings = ReplaySettings { capacity: 200_000, ..ReplaySettings::default() };
+    let log = tempfile::tempdir()?;
+    let log_dir = logged.then(|| log.path().join("replay"));
+    let settings = ReplaySettings { capacity: 200_000, log_dir, ..ReplaySettings::default() };
     let replay = tokio::spawn(socialstar_replay::run(
         ReplayConfig { run: "bench".into(), id: "replay".into(), settings },
         replay_session,
@@ -92,8 +95,11 @@ fn main() -> anyhow::Result<()> {
     let seconds: f64 = std::env::args().filter_map(|a| a.parse().ok()).next().unwrap_or(5.0);
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     for via_router in [false, true] {
-        let rate = rt.block_on(measure(via_router, seconds))?;
-        println!("{:<22} {:>10.0} transitions/s", if via_router { "through a router" } else { "peer to peer" }, rate);
+        for logged in [false, true] {
+            let rate = rt.block_on(measure(via_router, logged, seconds))?;
+            let path = if via_router { "through a router" } else { "peer to peer" };
+            println!("{path:<18} {:<10} {rate:>10.0} transitions/s", if logged { "logged" } else { "memory" });
+        }
     }
     Ok(())
 }
