@@ -101,7 +101,10 @@ pub(super) fn lp3(lines: &[Line], num_obst: usize, begin: usize, radius: f64, re
         if cross(li.dir, li.point - *result) > distance {
             proj.clear();
             proj.extend_from_slice(&lines[..num_obst]);
-            for lj in &lines[num_obst..i] {
+            // The agent lines before i; none when the failure is on an obstacle line (RVO2's
+            // loop from numObstLines to i is then empty; a slice from 2 to 1 would panic, as a
+            // 20-minute soak found).
+            for lj in lines.get(num_obst..i).unwrap_or(&[]) {
                 let det = cross(li.dir, lj.dir);
                 let point = if det.abs() <= EPS {
                     if li.dir.dot(&lj.dir) > 0.0 {
@@ -122,5 +125,27 @@ pub(super) fn lp3(lines: &[Line], num_obst: usize, begin: usize, radius: f64, re
             }
             distance = cross(li.dir, li.point - *result);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_infeasible_obstacle_line_leaves_no_agent_line_to_project_and_does_not_panic() {
+        // Two obstacle lines that exclude each other (a pedestrian pressed between two walls):
+        // lp2 fails on the second, an obstacle line, so lp3 starts below the agent lines.
+        let lines = [
+            Line { point: Vec2::new(0.0, 1.0), dir: Vec2::new(1.0, 0.0) }, // y ≥ 1
+            Line { point: Vec2::new(0.0, -1.0), dir: Vec2::new(-1.0, 0.0) }, // y ≤ −1
+            Line { point: Vec2::new(0.5, 0.0), dir: Vec2::new(0.0, 1.0) }, // an agent line
+        ];
+        let mut result = Vec2::zeros();
+        let fail = lp2(&lines, 2.0, Vec2::new(0.3, 0.0), false, &mut result);
+        assert!(fail < 2, "the program fails on an obstacle line ({fail})");
+        let mut proj = Vec::new();
+        lp3(&lines, 2, fail, 2.0, &mut result, &mut proj);
+        assert!(result.x.is_finite() && result.y.is_finite() && result.norm() <= 2.0 + 1e-9, "{result:?}");
     }
 }
