@@ -169,9 +169,23 @@ pub fn encode_eval_reply(reply: &EvalReply) -> Vec<u8> {
     }
 }
 
-/// Parses a reply, for clients of the queryable.
+/// Parses a reply, for clients of the queryable: metrics.json, else `{"error": "..."}` (what
+/// [`EvalReply`]'s untagged `Deserialize` accepts, tried in the same order). A refusal gives
+/// both parsers' errors, with their line and column; the untagged enum's own error says only
+/// that no variant matched.
 pub fn decode_eval_reply(bytes: &[u8]) -> Result<EvalReply, String> {
-    serde_json::from_slice(bytes).map_err(|e| format!("invalid eval reply: {e}"))
+    #[derive(Deserialize)]
+    struct ErrorReply {
+        error: String,
+    }
+    let metrics_error = match serde_json::from_slice::<Metrics>(bytes) {
+        Ok(m) => return Ok(EvalReply::Ok(m)),
+        Err(e) => e,
+    };
+    match serde_json::from_slice::<ErrorReply>(bytes) {
+        Ok(ErrorReply { error }) => Ok(EvalReply::Error { error }),
+        Err(e) => Err(format!("invalid eval reply: not metrics.json ({metrics_error}) nor an error object ({e})")),
+    }
 }
 
 #[cfg(test)]
@@ -262,6 +276,19 @@ mod tests {
         Ok(())
     }
 
+    #[test]
+    fn a_bad_reply_is_refused_saying_where() {
+        // The untagged enum's own error said only "data did not match any variant".
+        for (json, needle) in [
+            (r#"{"scenario": "a"}"#, "missing field `policy` at line 1 column 17"),
+            (r#"{"error": 3}"#, "invalid type: integer `3`, expected a string at line 1 column 11"),
+            ("{\"error\": \"x\"", "EOF while parsing an object at line 1 column 13"),
+        ] {
+            let err = decode_eval_reply(json.as_bytes()).err().unwrap_or_default();
+            assert!(err.starts_with("invalid eval reply: not metrics.json (") && err.contains(needle), "{json}: {err}");
+        }
+    }
+
     fn metrics() -> Metrics {
         Metrics {
             scenario: "corridor".into(),
@@ -313,6 +340,13 @@ mod tests {
         assert_eq!(decode_eval_reply(&bytes)?, ok);
         let as_value: serde_json::Value = serde_json::from_slice(&bytes).map_err(|e| e.to_string())?;
         assert_eq!(as_value, serde_json::to_value(metrics()).map_err(|e| e.to_string())?);
+
+        // 17 significant digits that serde_json's default float parser read one ulp off.
+        let mut m = metrics();
+        m.per_episode[0].spl = 0.18523016410479054;
+        m.spl = 1941.6093441583034;
+        let exact = EvalReply::Ok(m);
+        assert_eq!(decode_eval_reply(&encode_eval_reply(&exact))?, exact);
 
         let err = EvalReply::error("`episodes` is 0");
         let bytes = encode_eval_reply(&err);

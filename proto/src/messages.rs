@@ -76,6 +76,7 @@ pub struct TransitionItem {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TransitionBatch {
     /// The worker id (as in the key).
+    #[serde(deserialize_with = "text::deserialize")]
     pub worker: String,
     /// `Weights::version` of the policy that chose the actions.
     pub policy_version: u64,
@@ -87,6 +88,7 @@ pub struct TransitionBatch {
 /// What a worker publishes on `keys::episodes(run, worker)` when an episode ends.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeSummary {
+    #[serde(deserialize_with = "text::deserialize")]
     pub worker: String,
     /// The worker's episode counter, as in `TransitionItem::episode`.
     pub episode: u64,
@@ -101,6 +103,7 @@ pub struct EpisodeSummary {
     /// `Weights::version` of the policy that acted (at the episode's end).
     pub policy_version: u64,
     /// The scenario name.
+    #[serde(deserialize_with = "text::deserialize")]
     pub scenario: String,
     /// The episode was acted by a demonstrator (imitation-learning warm-up), not by the policy.
     pub demonstration: bool,
@@ -202,6 +205,7 @@ pub struct PriorityUpdate {
 /// A cumulative count, so a repeated demand never over-serves.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub struct StreamDemand {
+    #[serde(deserialize_with = "text::deserialize")]
     pub learner: String,
     pub n: u32,
     pub wanted_total: u64,
@@ -247,6 +251,37 @@ mod bytes {
                 out.push(b);
             }
             Ok(out)
+        }
+    }
+}
+
+/// A `String` read borrowed from the input, and copied only once its bytes are there. bincode's
+/// own `String` allocates the length a frame claims before it reads a byte, so a 13-byte frame
+/// claiming a 64 MiB name made the decoder allocate 64 MiB (found by fuzzing; the wire format
+/// is unchanged).
+mod text {
+    use serde::de::{Deserializer, Error, Visitor};
+    use std::fmt;
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<String, D::Error> {
+        d.deserialize_str(TextVisitor)
+    }
+
+    struct TextVisitor;
+
+    impl Visitor<'_> for TextVisitor {
+        type Value = String;
+
+        fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+            f.write_str("a string")
+        }
+
+        fn visit_str<E: Error>(self, v: &str) -> Result<String, E> {
+            Ok(v.to_owned())
+        }
+
+        fn visit_string<E: Error>(self, v: String) -> Result<String, E> {
+            Ok(v)
         }
     }
 }

@@ -83,9 +83,9 @@ pub fn run(args: QueryArgs) -> Result<()> {
     })?;
     println!("{reply}");
     // The reply's shape, not a substring of it, says whether it is an error.
-    match serde_json::from_str::<socialstar_proto::EvalReply>(&reply) {
+    match socialstar_proto::decode_eval_reply(reply.as_bytes()) {
         Ok(socialstar_proto::EvalReply::Ok(_)) => Ok(()),
         Ok(socialstar_proto::EvalReply::Error { error }) => bail!("the evaluator refused the query: {error}"),
-        Err(e) => bail!("the evaluator's reply is not metrics.json nor an error ({e})"),
+        Err(e) => bail!("the evaluator's reply: {e}"),
     }
 }
