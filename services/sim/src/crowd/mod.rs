@@ -126,6 +126,9 @@ impl Human {
             let aside = Vec2::new(f.y - f.x, -f.x - f.y) * std::f64::consts::FRAC_1_SQRT_2;
             return aside * (GIVE_WAY_SPEED_SHARE * self.agent.v_pref);
         }
+        // Waypoints passed in this call: a loop whose every waypoint is within reach would
+        // otherwise go round it for ever.
+        let mut passed = 0;
         loop {
             let target = self.route[self.next];
             let to = target - self.agent.pos;
@@ -142,7 +145,10 @@ impl Human {
                 }
                 _ if dist < self.waypoint_tolerance() && (dist < 0.25 || self.sees_next(obstacles)) => {
                     self.next = (self.next + 1) % self.route.len();
-                    if self.behavior == Behavior::Loop && self.route.len() == 1 {
+                    passed += 1;
+                    // A one-waypoint loop, or one with every waypoint within reach: it stands.
+                    // (A `Goal` route ends at its last waypoint above, so only a loop gets here.)
+                    if passed >= self.route.len() {
                         return Vec2::zeros();
                     }
                 }
@@ -401,6 +407,25 @@ mod tests {
         let mut agents: Vec<Agent> = humans.iter().map(|h| h.agent).collect();
         Orca::new(OrcaParams::default(), &ObstacleSet::default()).step(&mut agents, &preferred, &[], dt);
         agents.iter().map(|a| a.pos).collect()
+    }
+
+    /// A loop whose every waypoint lies within reach of the walker (here 0.1 m apart, its
+    /// tolerance is 0.6 m) once made `preferred_velocity` advance around it for ever: the
+    /// scenario fuzzer hung on one. It stands instead, as a one-waypoint loop does.
+    #[test]
+    fn a_loop_within_reach_of_every_waypoint_stands() {
+        let mut human = Human::antipodal_circle(1, 1.0).remove(0);
+        human.agent.pos = Vec2::new(0.05, 0.0);
+        human.behavior = Behavior::Loop;
+        human.route = vec![Vec2::new(0.0, 0.0), Vec2::new(0.1, 0.0)];
+        let (tx, rx) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let v = human.preferred_velocity(&ObstacleSet::default());
+            let _ = tx.send((v, human.next));
+        });
+        let (v, next) = rx.recv_timeout(std::time::Duration::from_secs(10)).expect("preferred_velocity returned");
+        assert_eq!(v, Vec2::zeros());
+        assert!(next < 2);
     }
 
     #[test]
