@@ -140,14 +140,25 @@ pub const PATIENCE_S: [f64; 2] = [2.0, 5.0];
 /// Room (m) a pedestrian's route keeps from obstacles beyond its own radius, where there is room.
 pub const ROUTE_MARGIN: f64 = 0.2;
 
+/// The most bytes of pedestrian planning grids an environment keeps (one byte a cell; 64 MiB,
+/// sixteen grids of the largest map the default scenario limits allow). There is one grid per
+/// distinct inflation, and a scenario may give each of its 200 pedestrians its own radius: kept
+/// without a bound that was ~800 MB for one evaluator query. Past the budget the grid used
+/// longest ago is dropped, and rebuilt if it is needed again: the same grid, so routes do not
+/// change, only the time to build them. The grid in use is always kept, whatever its size.
+pub const HUMAN_GRID_BUDGET_BYTES: usize = 64 << 20;
+
 /// The simulated episode.
 #[derive(Debug, Clone)]
 pub struct Env {
     scenario: Scenario,
     cfg: EnvConfig,
     world: World,
-    /// Pedestrians' planning grids by inflation (m), for their own routes (built when first needed).
+    /// Pedestrians' planning grids by inflation (m), for their own routes (built when first
+    /// needed), the one used last at the end; together at most `human_grid_budget` bytes.
     human_grids: Vec<(f64, OccupancyGrid)>,
+    /// [`HUMAN_GRID_BUDGET_BYTES`] (a field so that tests can make eviction happen).
+    human_grid_budget: usize,
     robot: Robot,
     crowd: Crowd,
     time: f64,
@@ -214,6 +225,7 @@ impl Env {
             cfg,
             world,
             human_grids: Vec::new(),
+            human_grid_budget: HUMAN_GRID_BUDGET_BYTES,
             robot,
             crowd,
             time: 0.0,
@@ -294,25 +306,10 @@ impl Env {
             .unwrap_or_else(|| vec![goal])
     }
 
-    /// A* from `start` to `goal` on the obstacle grid inflated by `inflation` (built once per
-    /// inflation and kept), or `None` when no way is free.
+    /// A* from `start` to `goal` on the obstacle grid inflated by `inflation`, or `None` when
+    /// no way is free.
     fn plan_route(&mut self, start: Vec2, goal: Vec2, inflation: f64) -> Option<Vec<Vec2>> {
-        let spec = &self.scenario.spec;
-        let grid = match self.human_grids.iter().position(|(r, _)| *r == inflation) {
-            Some(i) => &self.human_grids[i].1,
-            None => {
-                let [lo, hi] = spec.map.bounds;
-                let grid = OccupancyGrid::new(
-                    Vec2::new(lo[0], lo[1]),
-                    Vec2::new(hi[0], hi[1]),
-                    spec.map.resolution,
-                    &self.scenario.obstacles,
-                    inflation,
-                );
-                self.human_grids.push((inflation, grid));
-                &self.human_grids.last().expect("just pushed").1
-            }
-        };
+        let grid = self.human_grid(inflation);
         let snap = |p: Vec2| match grid.cell_of(p) {
             Some(c) if !grid.is_occupied(c) => Some(c),
             _ => grid.nearest_free(p),
@@ -324,6 +321,44 @@ impl Env {
             .collect();
         points.dedup();
         Some(smooth_path(grid, &points))
+    }
+
+    /// The obstacle grid inflated by `inflation`: from the cache (which it moves to the end,
+    /// as used last), else built and cached, dropping the grids used longest ago while the
+    /// cache is over its budget.
+    fn human_grid(&mut self, inflation: f64) -> &OccupancyGrid {
+        match self.human_grids.iter().position(|(r, _)| *r == inflation) {
+            Some(i) => {
+                let hit = self.human_grids.remove(i);
+                self.human_grids.push(hit);
+            }
+            None => {
+                let spec = &self.scenario.spec;
+                let [lo, hi] = spec.map.bounds;
+                let grid = OccupancyGrid::new(
+                    Vec2::new(lo[0], lo[1]),
+                    Vec2::new(hi[0], hi[1]),
+                    spec.map.resolution,
+                    &self.scenario.obstacles,
+                    inflation,
+                );
+                self.human_grids.push((inflation, grid));
+                while self.human_grids.len() > 1 && self.human_grid_bytes() > self.human_grid_budget {
+                    self.human_grids.remove(0);
+                }
+            }
+        }
+        &self.human_grids.last().expect("just used").1
+    }
+
+    /// The pedestrian planning grids kept: how many, and their bytes (at most
+    /// [`HUMAN_GRID_BUDGET_BYTES`], or one grid when that alone is larger).
+    pub fn human_grids_kept(&self) -> (usize, usize) {
+        (self.human_grids.len(), self.human_grid_bytes())
+    }
+
+    fn human_grid_bytes(&self) -> usize {
+        self.human_grids.iter().map(|(_, g)| g.width() * g.height() * std::mem::size_of::<bool>()).sum()
     }
 
     /// Refreshes the observation for the current true state and local goal.
@@ -516,6 +551,54 @@ mod tests {
         let end_gap = (env.robot().pos - env.humans()[0].agent.pos).norm() - 0.6;
         assert!(end_gap > 0.5, "the pedestrian ends past the robot ({end_gap})");
         assert_eq!(step.info.outcome, Outcome::Collision);
+    }
+
+    /// `n` pedestrians, each of its own radius, who must walk around a wall: one planning
+    /// grid each, on a map of `bounds`.
+    fn many_radii(n: usize, bounds: [[f64; 2]; 2]) -> Scenario {
+        let mut tables =
+            String::from("[[obstacles]]\nkind = \"segment\"\nfrom = [0.0, -3.0]\nto = [0.0, 3.0]\nthickness = 0.2\n");
+        for i in 0..n {
+            let y = -2.0 + 4.0 * i as f64 / n as f64;
+            let r = 0.2 + 0.001 * i as f64;
+            tables += &format!("[[crowd.humans]]\nstart = [-2.0, {y:?}]\ngoal = [2.0, {y:?}]\nradius = {r:?}\n");
+        }
+        scenario(&scenario_text("many_radii", 10.0, [[-5.0, -8.0], [5.0, -8.0]], "", &tables, bounds))
+    }
+
+    #[test]
+    fn pedestrian_grids_stay_within_their_budget() {
+        // 40 radii on a map of 4000 × 500 cells: 40 grids of 2 MB, 80 MB kept before the bound.
+        let mut env = Env::new(many_radii(40, [[-200.0, -25.0], [200.0, 25.0]]), EnvConfig::default()).unwrap();
+        env.reset(0).unwrap();
+        assert!(env.humans().iter().all(|h| h.route.len() > 1), "every pedestrian was routed around the wall");
+        let (grids, bytes) = env.human_grids_kept();
+        let grid_bytes = 4000 * 500;
+        assert!(bytes <= HUMAN_GRID_BUDGET_BYTES, "{grids} grids of {bytes} bytes kept");
+        assert_eq!(grids, HUMAN_GRID_BUDGET_BYTES / grid_bytes);
+        // A grid larger than the budget alone is still kept while in use.
+        env.human_grid_budget = 1;
+        env.reset(1).unwrap();
+        assert_eq!(env.human_grids_kept(), (1, grid_bytes));
+    }
+
+    #[test]
+    fn evicting_pedestrian_grids_changes_no_route() {
+        let s = many_radii(12, [[-8.0, -10.0], [8.0, 10.0]]);
+        let mut kept = Env::new(s.clone(), EnvConfig::default()).unwrap();
+        let mut evicting = Env::new(s, EnvConfig::default()).unwrap();
+        evicting.human_grid_budget = 0;
+        for seed in 0..3 {
+            kept.reset(seed).unwrap();
+            evicting.reset(seed).unwrap();
+            assert_eq!(kept.humans(), evicting.humans(), "seed {seed}");
+            for _ in 0..10 {
+                assert_eq!(kept.step(Action::STOP), evicting.step(Action::STOP));
+            }
+            assert_eq!(kept.humans(), evicting.humans(), "seed {seed}");
+        }
+        assert_eq!(kept.human_grids_kept().0, 12, "one grid per radius (with the margin, which leaves a way)");
+        assert_eq!(evicting.human_grids_kept().0, 1);
     }
 
     #[test]
