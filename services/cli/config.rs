@@ -4,7 +4,7 @@
 //! use, so a setting means the same in a deployment as in training.
 
 use anyhow::{Context, Result};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use socialstar_agent::train::AgentConfig;
 use socialstar_sim::env::EnvConfig;
 use std::path::Path;
@@ -12,8 +12,9 @@ use std::path::Path;
 /// The built-in configuration (configs/default.toml).
 pub const DEFAULT_TOML: &str = include_str!("../../configs/default.toml");
 
-/// A whole configuration file.
-#[derive(Debug, Clone, Default, Deserialize)]
+/// A whole configuration file. (Serialize: a configuration writes out as TOML that parses
+/// back to it, which the fuzz tests check.)
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     /// The environment: observation, reward and crowd-model constants.
@@ -25,7 +26,7 @@ pub struct Config {
 }
 
 /// `[cluster.*]`: each service's settings.
-#[derive(Debug, Clone, Default, Deserialize, serde::Serialize)]
+#[derive(Debug, Clone, Default, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ClusterConfig {
     pub worker: socialstar_worker::WorkerSettings,
@@ -104,7 +105,8 @@ impl Config {
         }
     }
 
-    fn parse(text: &str, source: &str) -> Result<Self> {
+    /// Parses and validates `text`; `source` names it in messages.
+    pub(crate) fn parse(text: &str, source: &str) -> Result<Self> {
         let cfg: Self = toml::from_str(text).map_err(|e| anyhow::anyhow!("{source}: {}", e.to_string().trim_end()))?;
         cfg.validate().with_context(|| format!("{source}: invalid configuration"))?;
         Ok(cfg)
@@ -143,6 +145,8 @@ impl Config {
             anyhow::ensure!(v.is_finite(), "`env.reward.{key}` must be a finite number, got {v}");
         }
         anyhow::ensure!(r.goal_offset_radii > 0.0, "`env.reward.goal_offset_radii` must be > 0");
+        e.sfm.validate().map_err(|m| anyhow::anyhow!("in [env.sfm]: {m}"))?;
+        e.orca.validate().map_err(|m| anyhow::anyhow!("in [env.orca]: {m}"))?;
         self.agent.validate().map_err(|m| anyhow::anyhow!("in [agent]: {m}"))?;
         self.cluster.validate()
     }
@@ -161,6 +165,12 @@ impl ClusterConfig {
     }
 }
 
+// An explicit path: fuzz/ compiles this file in by `#[path]`, where a plain `mod fuzz;` would
+// be looked for beside it (rustfmt does, even where the cfg leaves it out).
+#[cfg(test)]
+#[path = "config/fuzz.rs"]
+mod fuzz;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,7 +188,7 @@ mod tests {
     }
 
     #[test]
-    fn every_cluster_table_names_its_bad_key() {
+    fn every_checked_table_names_its_bad_key() {
         for (text, table, key) in [
             ("[cluster.worker]\nenvs = 0\n", "cluster.worker", "envs"),
             ("[cluster.worker]\npublish_batch = 0\n", "cluster.worker", "publish_batch"),
@@ -190,6 +200,12 @@ mod tests {
             ("[cluster.evaluator]\nkeep_versions = 0\n", "cluster.evaluator", "keep_versions"),
             ("[cluster.replay]\nsnapshot_every_s = inf\n", "cluster.replay", "snapshot_every_s"),
             ("[cluster.replay]\nmax_batch = 0\n", "cluster.replay", "max_batch"),
+            // Found by fuzzing: [env.sfm] and [env.orca] took NaN and negative values unchecked
+            // (the model fell back to its defaults without a word).
+            ("[env.sfm]\nobstacle_factor = nan\n", "env.sfm", "obstacle_factor"),
+            ("[env.sfm]\nrelaxation_time = 0.0\n", "env.sfm", "relaxation_time"),
+            ("[env.orca]\ntime_horizon = -1.0\n", "env.orca", "time_horizon"),
+            ("[env.orca]\nmax_neighbors = 1000\n", "env.orca", "max_neighbors"),
         ] {
             let err = Config::parse(text, "c.toml").unwrap_err();
             let msg = format!("{err:#}");

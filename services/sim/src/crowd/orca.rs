@@ -58,6 +58,33 @@ pub struct OrcaParams {
     pub replan: OrcaReplan,
 }
 
+impl OrcaParams {
+    /// Checks what a configuration file may set: finite values, `neighbor_dist` and
+    /// `radius_margin` ≥ 0, both horizons > 0, `max_neighbors` ≤ 64 (the most the planner
+    /// keeps). The message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        for (key, v, positive) in [
+            ("neighbor_dist", self.neighbor_dist, false),
+            ("time_horizon", self.time_horizon, true),
+            ("time_horizon_obst", self.time_horizon_obst, true),
+            ("radius_margin", self.radius_margin, false),
+        ] {
+            let ok = v.is_finite() && if positive { v > 0.0 } else { v >= 0.0 };
+            if !ok {
+                let bound = if positive { "> 0" } else { "≥ 0" };
+                return Err(format!("`{key}` must be a finite number {bound}, got {v}"));
+            }
+        }
+        if self.max_neighbors > MAX_NEIGHBORS {
+            return Err(format!("`max_neighbors` must be at most {MAX_NEIGHBORS}, got {}", self.max_neighbors));
+        }
+        Ok(())
+    }
+}
+
+/// The most neighbours the planner considers, whatever `max_neighbors` says.
+pub const MAX_NEIGHBORS: usize = 64;
+
 impl Default for OrcaParams {
     fn default() -> Self {
         Self {
@@ -173,7 +200,7 @@ impl Orca {
     /// ORCA among the polygons of `obstacles`, whose vertices become RVO2 obstacle vertices.
     pub fn new(params: OrcaParams, obstacles: &ObstacleSet) -> Self {
         let (vertices, polys) = obstacles::vertices(obstacles);
-        let k = params.max_neighbors.min(64);
+        let k = params.max_neighbors.min(MAX_NEIGHBORS);
         Self {
             params,
             vertices,

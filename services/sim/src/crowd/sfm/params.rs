@@ -98,6 +98,53 @@ impl Default for SfmParams {
     }
 }
 
+impl SfmParams {
+    /// Checks what a configuration file may set: every value finite and ≥ 0, the relaxation
+    /// time and the two ranges > 0, the gaze half-angle ≤ 180°. (The model itself falls back
+    /// to the defaults on anything else, so that no force meets a NaN; a file is told instead.)
+    /// The message names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let p = self;
+        for (key, v) in [
+            ("relaxation_time", p.relaxation_time),
+            ("goal_factor", p.goal_factor),
+            ("social_factor", p.social_factor),
+            ("lambda_importance", p.lambda_importance),
+            ("gamma", p.gamma),
+            ("n", p.n),
+            ("n_prime", p.n_prime),
+            ("social_cutoff", p.social_cutoff),
+            ("body_factor", p.body_factor),
+            ("body_range", p.body_range),
+            ("contact_stiffness", p.contact_stiffness),
+            ("obstacle_factor", p.obstacle_factor),
+            ("obstacle_sigma", p.obstacle_sigma),
+            ("obstacle_threshold", p.obstacle_threshold),
+            ("group_coherence_factor", p.group_coherence_factor),
+            ("group_repulsion_factor", p.group_repulsion_factor),
+            ("group_repulsion_threshold", p.group_repulsion_threshold),
+            ("group_gaze_factor", p.group_gaze_factor),
+            ("group_gaze_fov_deg", p.group_gaze_fov_deg),
+            ("max_speed_factor", p.max_speed_factor),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("`{key}` must be a finite number ≥ 0, got {v}"));
+            }
+        }
+        for (key, v) in
+            [("relaxation_time", p.relaxation_time), ("body_range", p.body_range), ("obstacle_sigma", p.obstacle_sigma)]
+        {
+            if v <= 0.0 {
+                return Err(format!("`{key}` must be > 0, got {v}"));
+            }
+        }
+        if p.group_gaze_fov_deg > 180.0 {
+            return Err(format!("`group_gaze_fov_deg` must be at most 180, got {}", p.group_gaze_fov_deg));
+        }
+        Ok(())
+    }
+}
+
 /// A finite, non-negative value or `fallback`.
 pub(super) fn nonneg(x: f64, fallback: f64) -> f64 {
     // `x.is_finite() && x >= 0.0` in two comparisons.
@@ -165,5 +212,25 @@ mod tests {
         assert!(serde_json::from_str::<SfmParams>(r#"{"bogus": 1}"#).is_err());
         let p: SfmParams = toml::from_str("").unwrap();
         assert_eq!(p, SfmParams::default());
+    }
+
+    #[test]
+    fn validate_names_the_bad_key() {
+        assert_eq!(SfmParams::default().validate(), Ok(()));
+        for (p, needle) in [
+            (
+                SfmParams { obstacle_factor: f64::NAN, ..SfmParams::default() },
+                "`obstacle_factor` must be a finite number ≥ 0, got NaN",
+            ),
+            (SfmParams { gamma: -0.1, ..SfmParams::default() }, "`gamma` must be a finite number ≥ 0"),
+            (SfmParams { relaxation_time: 0.0, ..SfmParams::default() }, "`relaxation_time` must be > 0"),
+            (
+                SfmParams { group_gaze_fov_deg: 181.0, ..SfmParams::default() },
+                "`group_gaze_fov_deg` must be at most 180",
+            ),
+        ] {
+            let err = p.validate().err().unwrap_or_default();
+            assert!(err.contains(needle), "{err}");
+        }
     }
 }
