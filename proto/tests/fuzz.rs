@@ -292,6 +292,7 @@ proptest! {
         prop_assume!(!w.safetensors.is_empty());
         let mut frame = encode(&w);
         let start = HEADER_LEN + 1
+            + varint(w.epoch).len()
             + varint(w.version).len()
             + varint(w.learner_step).len()
             + varint(w.env_steps).len()
