@@ -22,8 +22,10 @@
 #   6. faults: the router cut off its network for 10 s, then one worker partitioned until the
 #      router sees it gone — after each heal, everyone reconnects (the router counts every
 #      worker, transitions reach the replay, every worker applies newer weights, the host's
-#      query answers), timed; no container restarted; then Grafana without a password refuses
-#      to start, saying why, while the rest runs on;
+#      query answers), timed; no container restarted; then each service killed with SIGKILL
+#      from the host: it restarts healthy, the replay reads back every acknowledged
+#      transition, the learner resumes in a new epoch the workers follow; then Grafana without a
+#      password refuses to start, saying why, while the rest runs on;
 #   7. the secure profile (make-certs.sh material with --owner compose: TLS + passwords + ACL,
 #      one identity per worker): each container holds only its own secrets and runs as its own
 #      uid, it trains with its 2 workers, the operator's query answers over TLS, a plain one is
@@ -465,9 +467,43 @@ recovers "plain, worker partitioned: transitions reach the replay" "$t" 60 \
   above "$REPLAY" 9101 socialstar_replay_inserted_total "$(metric "$REPLAY" 9101 socialstar_replay_inserted_total)"
 wait_until "Prometheus scrapes all 5 workers again (the healed one by DNS)" 60 targets_ok 5
 
-restarts=$(docker ps -aq --filter "label=com.docker.compose.project=$PROJECT" | xargs docker inspect -f '{{.RestartCount}}' | awk '{s += $1} END {print s + 0}')
-[ "$restarts" = 0 ] || fail "containers restarted $restarts times"
+restarts_of() { docker ps -aq --filter "label=com.docker.compose.project=$1" | xargs docker inspect -f '{{.RestartCount}}' | awk '{s += $1} END {print s + 0}'; }
+[ "$(restarts_of "$PROJECT")" = 0 ] || fail "containers restarted $(restarts_of "$PROJECT") times"
 say "ok: no container restarted"
+
+# SIGKILL each service in turn, from the host, as the OOM killer would (`docker kill` counts as
+# a manual stop, after which `restart: unless-stopped` does nothing): compose restarts it, it
+# comes back healthy, and the rest trains on. The replay reads back every transition it had
+# acknowledged (its inserted count before the kill), the learner resumes in a new epoch that
+# every worker follows, and the host's query answers again.
+restarted_healthy() { [ "$(docker inspect -f '{{.RestartCount}} {{.State.Health.Status}}' "$1")" = "$2 healthy" ]; }
+kill9() { # container
+  local n; n=$(docker inspect -f '{{.RestartCount}}' "$1")
+  kill -9 "$(docker inspect -f '{{.State.Pid}}' "$1")"
+  t=$(now)
+  recovers "plain, kill -9 $(service_of "$1"): restarted and healthy" "$t" 90 restarted_healthy "$1" $((n + 1))
+}
+REPLAY=$(containers "$PROJECT" replay)
+acked=$(metric "$REPLAY" 9101 socialstar_replay_inserted_total)
+kill9 "$REPLAY"
+counted_back() { local v; v=$(metric "$REPLAY" 9101 socialstar_replay_inserted_total) && [ "$v" -ge "$acked" ]; }
+wait_until "kill -9 replay: its count is back (>= $acked acknowledged)" 30 counted_back
+say "ok: kill -9 replay: $acked acknowledged before the kill; $(metric "$REPLAY" 9101 socialstar_replay_restored) read back from /data/replay, inserted count $(metric "$REPLAY" 9101 socialstar_replay_inserted_total): 0 lost"
+recovers "plain, kill -9 replay: transitions reach it again" "$t" 60   above "$REPLAY" 9101 socialstar_replay_inserted_total "$(metric "$REPLAY" 9101 socialstar_replay_inserted_total)"
+epoch=$(metric "$LEARNER" 9102 socialstar_learner_epoch); v=$(metric "$LEARNER" 9102 socialstar_learner_weights_version)
+kill9 "$LEARNER"
+resumed=$(metric "$LEARNER" 9102 socialstar_learner_weights_version)
+[ "$(metric "$LEARNER" 9102 socialstar_learner_epoch)" -gt "$epoch" ] || fail "kill -9 learner: no new epoch"
+[ "$resumed" -gt 0 ] || fail "kill -9 learner: it started over at version 0 (was v$v)"
+say "ok: kill -9 learner at v$v: resumed at v$resumed in a new epoch"
+follow() { local c; for c in "${WORKERS[@]}"; do above "$c" 9110 socialstar_worker_weights_epoch "$epoch" || return 1; done; }
+recovers "plain, kill -9 learner: every worker follows the new epoch" "$t" 90 follow
+kill9 "$(containers "$PROJECT" evaluator)"
+recovers "plain, kill -9 evaluator: the host's eval query answers" "$t" 90 query_ok
+kill9 "$W"
+recovers "plain, kill -9 worker: it publishes again" "$t" 60 above "$W" 9110 socialstar_worker_transitions_published_total 0
+[ "$(restarts_of "$PROJECT")" = 4 ] || fail "$(restarts_of "$PROJECT") restarts, not the 4 kills"
+say "ok: only the 4 killed containers restarted"
 
 dc down -v --remove-orphans --timeout 10 >/dev/null 2>&1
 say "plain stack down"
@@ -518,7 +554,6 @@ plain_refused || fail "secure: a plain TCP query to the TLS router answered"
 say "ok: secure: a plain TCP client is refused"
 # Every client goes through the router here, so nothing flows while it is cut off.
 router_cut "$PROJECT_SECURE" router-secure replay-secure learner-secure "worker-secure-*" secure_query
-restarts=$(docker ps -aq --filter "label=com.docker.compose.project=$PROJECT_SECURE" | xargs docker inspect -f '{{.RestartCount}}' | awk '{s += $1} END {print s + 0}')
-[ "$restarts" = 0 ] || fail "secure: containers restarted $restarts times"
+[ "$(restarts_of "$PROJECT_SECURE")" = 0 ] || fail "secure: containers restarted $(restarts_of "$PROJECT_SECURE") times"
 for r in "${RECOVERY[@]}"; do say "recovery: $r"; done
 say "all checks passed"

@@ -422,7 +422,6 @@ fn train_loop(
             evaluation: serde_json::Value::Null,
             weights_crc32: None,
         };
-        checkpoint::save(&latest, &save_net, &record)?;
         let (policy_version, target_version) = versions;
         let st = state::LearnerState {
             network_json: network_json.clone(),
@@ -432,7 +431,10 @@ fn train_loop(
             env_steps,
             epoch,
         };
-        state::save(&s.checkpoint_dir, &st)
+        // The state first, so the record is never ahead of it: a kill between the two leaves
+        // a state at least as new as latest.json, and a resume never goes behind the record.
+        state::save(&s.checkpoint_dir, &st)?;
+        Ok(checkpoint::save(&latest, &save_net, &record)?)
     };
     // Workers act with the initial weights until the first update.
     send(WeightsKind::Policy, policy_version, &learner, steps.count, &mut buf)?;
@@ -555,14 +557,36 @@ fn resume(cfg: &LearnerConfig, device: &socialstar_agent::Device) -> Result<Resu
         tracing::info!(state = %from.display(), updates = st.trainer.updates, policy_version = st.policy_version, "resuming");
         return Ok(Resumed::State(st));
     }
+    resume_weights(dir, device)
+}
+
+/// A folder without a learner state: its latest checkpoint's weights, or a fresh start.
+fn resume_weights(dir: &std::path::Path, device: &socialstar_agent::Device) -> Result<Resumed> {
     let latest = checkpoint::latest(dir);
     if !latest.is_file() {
         return Ok(Resumed::Fresh);
     }
-    let (net, record) =
-        checkpoint::load(&latest, device).with_context(|| format!("resuming from {}", latest.display()))?;
-    tracing::warn!(checkpoint = %latest.display(), updates = record.updates, "no learner state: resuming from the checkpoint's weights only (Adam restarts)");
-    Ok(Resumed::Weights(net, Box::new(record)))
+    // A torn or damaged latest gives way to the newest kept copy that reads, and says so.
+    let kept = checkpoint::kept_checkpoints(&checkpoint::kept_dir(dir))
+        .with_context(|| format!("cannot read {}", checkpoint::kept_dir(dir).display()))?;
+    let mut refused: Vec<String> = Vec::new();
+    for candidate in std::iter::once(&latest).chain(kept.iter().rev()) {
+        match checkpoint::load(candidate, device) {
+            Ok((net, record)) => {
+                if let Some(why) = refused.first() {
+                    tracing::warn!(checkpoint = %candidate.display(), reason = %why, "the latest checkpoint does not read: resuming from the newest kept one that does");
+                }
+                tracing::warn!(checkpoint = %candidate.display(), updates = record.updates, "no learner state: resuming from the checkpoint's weights only (Adam restarts)");
+                return Ok(Resumed::Weights(net, Box::new(record)));
+            }
+            Err(e) => refused.push(format!("{}: {e}", candidate.display())),
+        }
+    }
+    anyhow::bail!(
+        "no checkpoint in {} reads, so there is nothing to resume from: {}",
+        dir.display(),
+        refused.join("; ")
+    )
 }
 
 /// The cluster's environment steps as the replay counts them (`SampleReply::inserted_total`),
@@ -633,6 +657,51 @@ fn keep(latest: &std::path::Path, dir: &std::path::Path, updates: u64) -> Result
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_torn_latest_checkpoint_gives_way_to_the_newest_kept_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let device = socialstar_agent::Device::Cpu;
+        assert!(matches!(resume_weights(dir.path(), &device).unwrap(), Resumed::Fresh));
+        let cfg = socialstar_agent::model::NetworkConfig::default();
+        let net = Network::new(&cfg, &device, 3).unwrap();
+        let record = |updates| CheckpointRecord {
+            policy: "social-astar".into(),
+            network: cfg.clone(),
+            actions: Default::default(),
+            git_commit: None,
+            config: serde_json::Value::Null,
+            seed: 3,
+            env_steps: 0,
+            episodes: 0,
+            updates,
+            wall_time_s: 0.0,
+            evaluation: serde_json::Value::Null,
+            weights_crc32: None,
+        };
+        let latest = checkpoint::latest(dir.path());
+        let kept = checkpoint::kept_dir(dir.path());
+        std::fs::create_dir_all(&kept).unwrap();
+        for updates in [100, 200] {
+            checkpoint::save(&kept.join(checkpoint::kept_name(updates)), &net, &record(updates)).unwrap();
+        }
+        checkpoint::save(&latest, &net, &record(300)).unwrap();
+        let updates = |r: Resumed| match r {
+            Resumed::Weights(_, record) => record.updates,
+            _ => panic!("not resumed from weights"),
+        };
+        assert_eq!(updates(resume_weights(dir.path(), &device).unwrap()), 300);
+        // Cut short, as by a crash mid-copy on a file system without atomic rename.
+        let bytes = std::fs::read(&latest).unwrap();
+        std::fs::write(&latest, &bytes[..bytes.len() / 2]).unwrap();
+        assert_eq!(updates(resume_weights(dir.path(), &device).unwrap()), 200);
+        // Nothing reads: refused, naming every file.
+        for weights in checkpoint::kept_checkpoints(&kept).unwrap() {
+            std::fs::write(weights, b"junk").unwrap();
+        }
+        let e = format!("{:#}", resume_weights(dir.path(), &device).err().unwrap());
+        assert!(e.contains("latest.safetensors") && e.contains(&checkpoint::kept_name(100)), "{e}");
+    }
 
     #[test]
     fn a_step_count_no_replay_could_reach_is_refused() {

@@ -123,6 +123,8 @@ pub struct WorkerMetrics {
     pub weights_latency_seconds: Histogram,
     pub transitions_published: IntCounter,
     pub rejected: IntCounterVec,
+    /// Episodes abandoned because the simulator or a policy panicked (the worker goes on).
+    pub sim_panics: IntCounter,
     /// Beaten by the simulation thread, also while it waits for the learner (its /healthz).
     pub heartbeat: Heartbeat,
 }
@@ -157,6 +159,10 @@ impl WorkerMetrics {
                 "Transitions published to the replay",
             )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
+            sim_panics: IntCounter::new(
+                "socialstar_worker_sim_panics_total",
+                "Episodes abandoned because the simulator or a policy panicked",
+            )?,
             heartbeat: Heartbeat::register(registry)?,
         };
         registry.register(Box::new(m.env_steps.clone()))?;
@@ -166,6 +172,7 @@ impl WorkerMetrics {
         registry.register(Box::new(m.decision_seconds.clone()))?;
         registry.register(Box::new(m.weights_latency_seconds.clone()))?;
         registry.register(Box::new(m.transitions_published.clone()))?;
+        registry.register(Box::new(m.sim_panics.clone()))?;
         Ok(m)
     }
 }

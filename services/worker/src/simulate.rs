@@ -169,6 +169,31 @@ impl Slot {
         done
     }
 
+    /// [`Slot::step`], with a panic in the simulator or a policy caught: the episode in
+    /// progress is abandoned (its pending n-step and demonstration transitions dropped; those
+    /// already published were whole) and the panic's message returned, so one bad layout costs
+    /// an episode, not the worker.
+    fn step_guarded(&mut self, actors: &mut Actors<'_>, outbox: &mut Outbox) -> Result<bool, String> {
+        // Unwind safety: on a panic everything the step touched mid-way is discarded or reset
+        // before its next use (the slot's episode state here, the environment and the policy by
+        // the next episode's reset); the batch holds only items pushed whole.
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.step(actors, outbox))).map_err(|cause| {
+            self.n_step.clear();
+            self.demo.clear();
+            let text = cause
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| cause.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "a panic without a message".into());
+            format!(
+                "{text} (scenario {:?}, episode {}, step {})",
+                self.env.scenario().spec.name,
+                self.episode,
+                self.step
+            )
+        })
+    }
+
     /// The summary of the episode that just ended.
     fn summary(&self, worker: &str, policy_version: u64) -> EpisodeSummary {
         EpisodeSummary {
@@ -184,6 +209,9 @@ impl Slot {
         }
     }
 }
+
+/// Abandoned episodes in a row after which the worker gives up (see [`Slot::step_guarded`]).
+const MAX_PANICS_IN_A_ROW: u32 = 20;
 
 /// The simulation loop of the blocking thread.
 pub(crate) fn simulate(
@@ -238,6 +266,7 @@ pub(crate) fn simulate(
     let mut buf = Vec::new();
     let mut finished = 0u64;
     let mut next_episode = cfg.settings.envs as u64;
+    let mut panics_in_a_row = 0u32;
     while !stop.load(Ordering::Relaxed) {
         for slot in slots.iter_mut() {
             if !slot.demonstrating {
@@ -266,18 +295,34 @@ pub(crate) fn simulate(
             outbox.stamp(version, epsilon);
             actors.policy.epsilon = epsilon;
             actors.policy.safe_exploration = a.train.epsilon.safe;
-            let done = slot.step(&mut actors, &mut outbox);
+            let stepped = slot.step_guarded(&mut actors, &mut outbox);
             metrics.heartbeat.beat();
             global_steps += 1;
+            let done = *stepped.as_ref().unwrap_or(&true);
             let sent = outbox.flush(done, publish_transitions)?;
             metrics.transitions_published.inc_by(sent as u64);
             if !done {
                 continue;
             }
-            let summary = slot.summary(&cfg.id, version);
-            metrics.episodes.with_label_values(&[summary.outcome.label()]).inc();
-            proto::encode_into(&summary, &mut buf);
-            publish_episode(&buf)?;
+            match stepped {
+                Ok(_) => {
+                    panics_in_a_row = 0;
+                    let summary = slot.summary(&cfg.id, version);
+                    metrics.episodes.with_label_values(&[summary.outcome.label()]).inc();
+                    proto::encode_into(&summary, &mut buf);
+                    publish_episode(&buf)?;
+                }
+                Err(why) => {
+                    metrics.sim_panics.inc();
+                    panics_in_a_row += 1;
+                    tracing::error!(worker = %cfg.id, "episode abandoned: the simulation panicked: {why}");
+                    // A panic on every layout is a broken build, not a bad layout: stop and say so.
+                    anyhow::ensure!(
+                        panics_in_a_row < MAX_PANICS_IN_A_ROW,
+                        "the simulation panicked in {MAX_PANICS_IN_A_ROW} episodes in a row, the last: {why}"
+                    );
+                }
+            }
             finished += 1;
             if cfg.settings.max_episodes > 0 && finished >= cfg.settings.max_episodes {
                 return Ok(());
@@ -323,6 +368,71 @@ fn wait_for_learner(
 mod tests {
     use super::*;
     use socialstar_proto::TransitionBatch;
+    use socialstar_sim::env::{Observation, World};
+    use socialstar_sim::robot::Action;
+
+    /// A demonstrator that panics on its `after`-th decision, as a simulator bug would.
+    struct PanicsAt {
+        after: u32,
+        orca: Box<dyn Policy + Send>,
+    }
+
+    impl Policy for PanicsAt {
+        fn name(&self) -> &str {
+            "panics-at"
+        }
+        fn act(&mut self, obs: &Observation, world: &World) -> Action {
+            self.after = self.after.checked_sub(1).expect("a bug in the simulation");
+            self.orca.act(obs, world)
+        }
+    }
+
+    #[test]
+    fn a_panic_in_an_episode_abandons_it_and_the_slot_steps_on() {
+        let a = socialstar_agent::train::AgentConfig::default();
+        let env_cfg = socialstar_sim::env::EnvConfig::default();
+        let net = Network::new(&a.network, &socialstar_agent::Device::Cpu, 1).unwrap();
+        let policy = ValuePolicy::from_network("social-astar", &net, a.actions.clone(), 5, 1.0).unwrap();
+        let metrics = WorkerMetrics::register(&prometheus::Registry::new()).unwrap();
+        let orca = || baseline("orca", env_cfg.orca, env_cfg.sfm).unwrap();
+        let mut actors = Actors {
+            policy,
+            demonstrator: Box::new(PanicsAt { after: 3, orca: orca() }),
+            layout: a.network.layout,
+            observed: 5,
+            metrics: &metrics,
+            js: JointState::default(),
+            js_next: JointState::default(),
+        };
+        let mut env = Env::new(Scenario::load("circle_crossing").unwrap(), env_cfg).unwrap();
+        env.reset(7).unwrap();
+        let mut slot = Slot {
+            env,
+            scenario_rng: ChaCha8Rng::seed_from_u64(1),
+            fixed: true,
+            episode: 4,
+            step: 0,
+            discounted: 0.0,
+            total: 0.0,
+            weight: 1.0,
+            demonstrating: true,
+            demo: Vec::new(),
+            n_step: NStep::new(1, 0.9),
+        };
+        let mut outbox = Outbox::new("w1", 100);
+        for _ in 0..3 {
+            assert_eq!(slot.step_guarded(&mut actors, &mut outbox), Ok(false));
+        }
+        assert_eq!(slot.demo.len(), 3);
+        let why = slot.step_guarded(&mut actors, &mut outbox).unwrap_err();
+        assert!(why.contains("a bug in the simulation") && why.contains("episode 4, step 3"), "{why}");
+        assert!(slot.demo.is_empty(), "the abandoned episode's demonstration is dropped");
+        // The next episode runs, with the policy and the environment reset.
+        actors.demonstrator = orca();
+        slot.env.reset(8).unwrap();
+        slot.step = 0;
+        assert_eq!(slot.step_guarded(&mut actors, &mut outbox), Ok(false));
+    }
 
     #[test]
     fn the_throttle_waits_for_the_learner_only_once_it_has_started() {
