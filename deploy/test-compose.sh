@@ -181,6 +181,7 @@ mkdir -p "$WORK/configs"
 cat configs/default.toml - >"$WORK/configs/test.toml" <<'EOF'
 [cluster.replay]
 min_size = 64
+log_dir = "/data/replay"
 [cluster.learner]
 publish_every = 5
 checkpoint_every = 100
@@ -347,10 +348,11 @@ REPLAY=$(containers "$PROJECT" replay)
 [ "$(docker inspect -f '{{range .Mounts}}{{if eq .Destination "/data"}}{{.Type}} {{.Name}}{{end}}{{end}}' "$REPLAY")" = "volume ${PROJECT}_socialstar-data" ] \
   || fail "the replay has no socialstar-data volume at /data"
 docker exec "$REPLAY" sh -c 'echo probe > /data/.replay-probe && rm /data/.replay-probe' || fail "the replay cannot write /data"
+docker exec "$REPLAY" sh -c 'ls /data/replay' | grep -q '^segment-' || fail "the replay logs nothing to /data/replay"
 [ "$(docker exec "$(containers "$PROJECT" evaluator)" sh -c 'mv /data/checkpoints /data/moved 2>/dev/null && echo moved
    (true >> /data/checkpoints/latest.safetensors) 2>/dev/null && echo wrote; echo checked')" = checked ] \
   || fail "the evaluator moved or wrote the learner's checkpoints"
-say "ok: the replay writes its volume at /data; the evaluator cannot move or write the learner's checkpoints"
+say "ok: the replay logs to its volume (/data/replay); the evaluator cannot move or write the learner's checkpoints"
 
 # A JSON eval query from outside the stack: the host's binary through the published port (the
 # evaluator runs social-astar with the newest weights the learner broadcast).
@@ -474,7 +476,7 @@ say "ok: no container restarted"
 # SIGKILL each service in turn, from the host, as the OOM killer would (`docker kill` counts as
 # a manual stop, after which `restart: unless-stopped` does nothing): compose restarts it, it
 # comes back healthy, and the rest trains on. The replay reads back every transition it had
-# acknowledged (its inserted count before the kill), the learner resumes in a new epoch that
+# acknowledged (its position before the kill), the learner resumes in a new epoch that
 # every worker follows, and the host's query answers again.
 restarted_healthy() { [ "$(docker inspect -f '{{.RestartCount}} {{.State.Health.Status}}' "$1")" = "$2 healthy" ]; }
 kill9() { # container
@@ -484,12 +486,14 @@ kill9() { # container
   recovers "plain, kill -9 $(service_of "$1"): restarted and healthy" "$t" 90 restarted_healthy "$1" $((n + 1))
 }
 REPLAY=$(containers "$PROJECT" replay)
-acked=$(metric "$REPLAY" 9101 socialstar_replay_inserted_total)
+# Acknowledged: the run's insert position (`socialstar_replay_position`, restored from the log)
+# and the ring's size, read just before the kill. The restarted replay must be at least there.
+acked=$(metric "$REPLAY" 9101 socialstar_replay_position); held=$(metric "$REPLAY" 9101 socialstar_replay_size)
 kill9 "$REPLAY"
-counted_back() { local v; v=$(metric "$REPLAY" 9101 socialstar_replay_inserted_total) && [ "$v" -ge "$acked" ]; }
-wait_until "kill -9 replay: its count is back (>= $acked acknowledged)" 30 counted_back
-say "ok: kill -9 replay: $acked acknowledged before the kill; $(metric "$REPLAY" 9101 socialstar_replay_restored) read back from /data/replay, inserted count $(metric "$REPLAY" 9101 socialstar_replay_inserted_total): 0 lost"
-recovers "plain, kill -9 replay: transitions reach it again" "$t" 60   above "$REPLAY" 9101 socialstar_replay_inserted_total "$(metric "$REPLAY" 9101 socialstar_replay_inserted_total)"
+counted_back() { local p n; p=$(metric "$REPLAY" 9101 socialstar_replay_position) && n=$(metric "$REPLAY" 9101 socialstar_replay_size) && [ "$p" -ge "$acked" ] && [ "$n" -ge "$held" ]; }
+wait_until "kill -9 replay: back at position >= $acked holding >= $held" 30 counted_back
+say "ok: kill -9 replay: it had acknowledged $acked transitions and held $held; restarted, it read $(metric "$REPLAY" 9101 socialstar_replay_restored) back from /data/replay: position $(metric "$REPLAY" 9101 socialstar_replay_position), holding $(metric "$REPLAY" 9101 socialstar_replay_size) — 0 lost"
+recovers "plain, kill -9 replay: transitions reach it again" "$t" 60 above "$REPLAY" 9101 socialstar_replay_inserted_total "$(metric "$REPLAY" 9101 socialstar_replay_inserted_total)"
 epoch=$(metric "$LEARNER" 9102 socialstar_learner_epoch); v=$(metric "$LEARNER" 9102 socialstar_learner_weights_version)
 kill9 "$LEARNER"
 resumed=$(metric "$LEARNER" 9102 socialstar_learner_weights_version)

@@ -19,15 +19,14 @@
 //!    identity publishing under another worker's id included).
 
 use std::collections::BTreeMap;
-use std::io::{Read, Write};
-use std::net::{SocketAddr, TcpStream};
+use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 mod common;
-use common::{wait_for, write_config, Procs};
+use common::{metric_sum as scrape, wait_for, write_config, Procs};
 use socialstar_proto::keys::{Access, KeyFamily, Role, FAMILIES};
 use socialstar_runtime::zenoh;
 use socialstar_runtime::ZenohArgs;
@@ -40,31 +39,6 @@ const OVERALL: Duration = Duration::from_secs(360);
 const STEP: Duration = Duration::from_secs(120);
 /// Bound on opening one in-process session (a refused one fails well within it).
 const OPEN: Duration = Duration::from_secs(20);
-
-// ---------------------------------------------------------------------------------------------
-// processes
-
-/// Sum of the samples of `name` in a Prometheus text body (any labels).
-fn scrape(addr: SocketAddr, name: &str) -> Option<f64> {
-    let mut s = TcpStream::connect_timeout(&addr, Duration::from_secs(5)).ok()?;
-    s.set_read_timeout(Some(Duration::from_secs(10))).ok()?;
-    s.write_all(format!("GET /metrics HTTP/1.0\r\nHost: {addr}\r\n\r\n").as_bytes()).ok()?;
-    let mut body = String::new();
-    s.read_to_string(&mut body).ok()?;
-    let (head, body) = body.split_once("\r\n\r\n")?;
-    if !head.lines().next()?.contains(" 200") {
-        return None;
-    }
-    let mut total = None;
-    for line in body.lines().filter(|l| !l.starts_with('#')) {
-        let Some((series, value)) = line.rsplit_once(' ') else { continue };
-        let base = series.split('{').next().unwrap_or(series);
-        if base == name {
-            *total.get_or_insert(0.0) += value.parse::<f64>().ok()?;
-        }
-    }
-    total
-}
 
 // ---------------------------------------------------------------------------------------------
 // material

@@ -121,6 +121,8 @@ pub struct ReplayMetrics {
     pub priority_updates: IntCounter,
     /// Transitions read back from the log at start.
     pub restored: IntGauge,
+    /// Transitions inserted over the whole run, across restarts (restored from the log).
+    pub position: IntGauge,
     /// Batches kept in memory but not made durable (the log could not be written).
     pub log_failures: IntCounter,
     /// Bytes the log holds on disk.
@@ -141,6 +143,10 @@ impl ReplayMetrics {
                 "Transition priorities received from the learner",
             )?,
             restored: IntGauge::new("socialstar_replay_restored", "Transitions read back from the log at start")?,
+            position: IntGauge::new(
+                "socialstar_replay_position",
+                "Transitions inserted over the whole run, across restarts (restored from the log)",
+            )?,
             log_failures: IntCounter::new(
                 "socialstar_replay_log_failures_total",
                 "Transition batches stored in memory but not in the log (it could not be written)",
@@ -150,6 +156,7 @@ impl ReplayMetrics {
             heartbeat: Heartbeat::register(registry)?,
         };
         registry.register(Box::new(m.restored.clone()))?;
+        registry.register(Box::new(m.position.clone()))?;
         registry.register(Box::new(m.log_failures.clone()))?;
         registry.register(Box::new(m.log_bytes.clone()))?;
         registry.register(Box::new(m.size.clone()))?;
@@ -233,6 +240,7 @@ pub async fn run(
             }
             metrics.restored.set(restored.transitions as i64);
             metrics.size.set(restored.memory.len() as i64);
+            metrics.position.set(restored.memory.inserted() as i64);
             metrics.log_bytes.set(log.disk_bytes() as i64);
             (restored.memory, Some(log))
         }
@@ -278,6 +286,7 @@ pub async fn run(
             }
             m.inserted.inc_by(count);
             m.size.set(mem.len() as i64);
+            m.position.set(mem.inserted() as i64);
             if streams.lock().is_ok_and(|d| !d.by_learner.is_empty()) {
                 woken.notify_one();
             }
