@@ -49,7 +49,7 @@ for t in "${targets[@]}"; do
     rate=$(grep -o 'stat::average_exec_per_sec: *[0-9]*' "$log" | tail -1 | grep -o '[0-9]*$' || echo "?")
     rss=$(grep -o 'stat::peak_rss_mb: *[0-9]*' "$log" | tail -1 | grep -o '[0-9]*$' || echo "?")
     files=$(find "corpus/$t" -type f | wc -l)
-    kib=$(du -sk "corpus/$t" | cut -f1)
+    kib=$(find "corpus/$t" -type f -printf '%s\n' | awk '{ s += $1 } END { printf "%d", s / 1024 }')
     if [ "$rc" -ne 0 ]; then
         failed+=("$t")
         status="FAILED (exit $rc; see $log and artifacts/$t/)"
