@@ -227,40 +227,40 @@ fn every_service_killed_in_turn_comes_back_and_no_acknowledged_transition_is_los
     let acknowledged = kill_replay_and_count(&mut cluster, "6");
     cluster.procs.assert_alive("6");
     eprintln!(
-        "[faults] done in {:.1} s: {acknowledged} transitions held by the replay, 0 acknowledged ones lost",
+        "[faults] done in {:.1} s: {acknowledged} transitions acknowledged by the replay, 0 lost",
         t0.elapsed().as_secs_f64()
     );
 }
 
-/// Kills the replay right after reading how many transitions it has acknowledged (restored at
-/// start plus inserted since), restarts it, and checks that it reads back at least as many:
-/// every transition acknowledged, and more that arrived between the reading and the kill.
-/// Returns what the new replay holds.
+/// Kills the replay right after reading how many transitions it has acknowledged (its run's
+/// insert position, `socialstar_replay_position`) and holds, restarts it, and checks that it
+/// comes back at least there: every transition acknowledged, and more that arrived between the
+/// reading and the kill, with as many held (a full ring stays full). Returns its position.
 fn kill_replay_and_count(cluster: &mut Cluster, step: &str) -> f64 {
-    let acked = || -> Option<f64> {
-        Some(
-            cluster.get("replay", "socialstar_replay_restored")?
-                + cluster.get("replay", "socialstar_replay_inserted_total")?
-                - cluster.get("replay", "socialstar_replay_log_failures_total").unwrap_or(0.0),
-        )
+    let counts = |c: &Cluster| -> Option<(f64, f64)> {
+        Some((c.get("replay", "socialstar_replay_position")?, c.get("replay", "socialstar_replay_size")?))
     };
-    let acknowledged = acked().expect("the replay answers");
+    let (acknowledged, held) = counts(cluster).expect("the replay answers");
     assert!(acknowledged > 0.0, "step {step}: nothing to lose yet");
     cluster.kill("replay");
     cluster.start("replay");
-    // /metrics is up before the log is read: wait for the count (a replay that read nothing
+    // /metrics is up before the log is read: wait for the counts (a replay that read nothing
     // back stays at 0, and the step fails below).
-    let mut restored = 0.0;
+    let (mut position, mut holds) = (0.0, 0.0);
     let end = Instant::now() + Duration::from_secs(20);
     while Instant::now() < end {
-        restored = cluster.get("replay", "socialstar_replay_restored").unwrap_or(0.0);
-        if restored >= acknowledged {
+        (position, holds) = counts(cluster).unwrap_or((0.0, 0.0));
+        if position >= acknowledged && holds >= held {
             break;
         }
         std::thread::sleep(Duration::from_millis(100));
     }
-    let lost = (acknowledged - restored).max(0.0);
-    eprintln!("[faults] step {step}: the replay had acknowledged {acknowledged}, read back {restored}: {lost} lost");
+    let restored = cluster.get("replay", "socialstar_replay_restored").unwrap_or(0.0);
+    let lost = (acknowledged - position).max(held - holds).max(0.0);
+    eprintln!(
+        "[faults] step {step}: the replay had acknowledged {acknowledged} and held {held}; restarted, it read \
+         {restored} back: position {position}, holding {holds}: {lost} lost"
+    );
     assert_eq!(lost, 0.0, "step {step}: acknowledged transitions were lost");
-    restored
+    position
 }
