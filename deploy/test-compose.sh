@@ -175,13 +175,23 @@ chmod 0755 "$WORK/grafana/run.sh"
 printf 'FROM %s\nLABEL %s\nCOPY run.sh /run.sh\nENTRYPOINT ["/run.sh"]\n' "$BASE_IMAGE" "$LABEL" >"$WORK/grafana/Dockerfile"
 DOCKER_BUILDKIT=0 docker build -q --network none --force-rm -t "$GRAFANA_STANDIN" "$WORK/grafana" >/dev/null
 
-# The run configuration: the image's recipe (default.toml + [cluster.*] tables), tuned to learn
-# and evaluate within seconds.
+# The run configuration: the image's own recipe (configs/default.toml + deploy/cluster.toml, so
+# the deployment's settings have one owner), with the keys below replaced or added so that it
+# learns and evaluates within seconds.
+# Merges `[table]` / `key = value` TOML: $1's lines, each key that $2 also sets taken from $2,
+# $2's other keys added at the end of their table (or in a table of their own at the end).
+toml_merge() {
+  awk 'FNR == NR { if ($0 ~ /^\[/) t = $0; else if ($1 != "" && $1 !~ /^#/) { o[t, $1] = $0; keys[t] = keys[t] " " $1; if (!(t in seen)) { seen[t]; order[++n] = t } } next }
+    function flush(   ks, i, m) { m = split(keys[t], ks, " "); for (i = 1; i <= m; i++) if (!((t, ks[i]) in used)) print o[t, ks[i]]; done[t] }
+    /^\[/ { if (started) flush(); t = $0; started = 1; print; next }
+    $1 != "" && $1 !~ /^#/ && (t, $1) in o { print o[t, $1]; used[t, $1]; next }
+    { print }
+    END { if (started) flush(); for (i = 1; i <= n; i++) if (!(order[i] in done)) { t = order[i]; print ""; print t; flush() } }' "$2" "$1"
+}
 mkdir -p "$WORK/configs"
-cat configs/default.toml - >"$WORK/configs/test.toml" <<'EOF'
+cat >"$WORK/test-overrides.toml" <<'EOF'
 [cluster.replay]
 min_size = 64
-log_dir = "/data/replay"
 [cluster.learner]
 publish_every = 5
 checkpoint_every = 100
@@ -192,8 +202,8 @@ publish_batch = 16
 periodic_every_s = 5.0
 periodic_scenario = "paper_s1"
 periodic_episodes = 1
-log_path = "/data/eval_log.csv"
 EOF
+{ cat configs/default.toml; toml_merge deploy/cluster.toml "$WORK/test-overrides.toml"; } >"$WORK/configs/test.toml"
 chmod -R a+rX "$WORK"
 export SOCIALSTAR_IMAGE=$IMAGE PROMETHEUS_IMAGE=$BASE_IMAGE GRAFANA_IMAGE=$GRAFANA_STANDIN
 GRAFANA_ADMIN_PASSWORD=$(openssl rand -hex 12)
