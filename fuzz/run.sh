@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Runs every fuzz target (or the ones named) for a bounded time each, one after the other:
 #   fuzz/run.sh [seconds-per-target] [target...]     (default 60 s; targets: decode eval_json scenario config)
+#   FUZZ_DEBUG_ASSERTIONS=1 fuzz/run.sh ...          (with overflow checks and debug assertions)
 # Needs cargo-fuzz and a nightly toolchain (`cargo install cargo-fuzz --locked`). Seeds the
 # corpora first (seeds.sh), builds every target before running any, prints each target's total
 # executions (libFuzzer's final stat::number_of_executed_units), exec/s and corpus size, and
@@ -18,6 +19,10 @@ targets=("$@")
 rss_mb=${FUZZ_RSS_LIMIT_MB:-2048}
 timeout_s=${FUZZ_TIMEOUT_S:-30}
 logs=${FUZZ_LOGS:-$PWD/target/logs}
+# FUZZ_DEBUG_ASSERTIONS=1 builds with debug assertions and overflow checks (`cargo fuzz build -a`):
+# slower, but an arithmetic overflow becomes a crash instead of a wrapped value.
+debug_assertions=()
+[ "${FUZZ_DEBUG_ASSERTIONS:-0}" = 0 ] || debug_assertions=(-a)
 # Where cargo-fuzz puts the binaries: <target dir>/<host triple>/release.
 bin=${CARGO_TARGET_DIR:-$PWD/target}/$(rustc +nightly -vV | sed -n 's/^host: //p')/release
 mkdir -p "$logs"
@@ -30,7 +35,7 @@ features() { if [ "$1" = config ]; then echo "--features cli"; fi; }
 for t in "${targets[@]}"; do
     echo "== build $t"
     # shellcheck disable=SC2046 # features() is empty or two words.
-    cargo +nightly fuzz build -O $(features "$t") "$t"
+    cargo +nightly fuzz build -O "${debug_assertions[@]}" $(features "$t") "$t"
 done
 
 failed=()
