@@ -16,10 +16,11 @@ use std::path::{Path, PathBuf};
 /// What went wrong with a checkpoint; each variant names the file or the tensor.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("cannot read {path}: {source}")]
-    Read { path: PathBuf, source: std::io::Error },
-    #[error("cannot write {path}: {source}")]
-    Write { path: PathBuf, source: std::io::Error },
+    // `error`, not `source`: the message holds it, and an error chain would print it twice.
+    #[error("cannot read {path}: {error}")]
+    Read { path: PathBuf, error: std::io::Error },
+    #[error("cannot write {path}: {error}")]
+    Write { path: PathBuf, error: std::io::Error },
     #[error("{path}: the record is not valid JSON for a checkpoint: {message}")]
     Record { path: PathBuf, message: String },
     #[error("weights are not valid safetensors: {0}")]
@@ -162,7 +163,7 @@ pub fn load_bytes(net: &mut Network, bytes: &[u8]) -> Result<(), CheckpointError
 /// weights that are not the record's.
 pub fn save(path: &Path, net: &Network, record: &CheckpointRecord) -> Result<(), CheckpointError> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|source| CheckpointError::Write { path: dir.to_path_buf(), source })?;
+        std::fs::create_dir_all(dir).map_err(|error| CheckpointError::Write { path: dir.to_path_buf(), error })?;
     }
     let bytes = to_bytes(net)?;
     let record = CheckpointRecord { weights_crc32: Some(crc32fast::hash(&bytes)), ..record.clone() };
@@ -178,7 +179,7 @@ pub fn write_durable(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
     use std::io::Write;
     let write_err = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| CheckpointError::Write { path, source }
+        move |error| CheckpointError::Write { path, error }
     };
     let tmp = path.with_extension("tmp");
     let mut file = std::fs::File::create(&tmp).map_err(write_err(&tmp))?;
@@ -192,8 +193,7 @@ pub fn write_durable(path: &Path, bytes: &[u8]) -> Result<(), CheckpointError> {
 /// Reads a checkpoint's record.
 pub fn load_record(path: &Path) -> Result<CheckpointRecord, CheckpointError> {
     let rpath = record_path(path);
-    let text =
-        std::fs::read_to_string(&rpath).map_err(|source| CheckpointError::Read { path: rpath.clone(), source })?;
+    let text = std::fs::read_to_string(&rpath).map_err(|error| CheckpointError::Read { path: rpath.clone(), error })?;
     serde_json::from_str(&text).map_err(|e| CheckpointError::Record { path: rpath, message: e.to_string() })
 }
 
@@ -201,7 +201,7 @@ pub fn load_record(path: &Path) -> Result<CheckpointRecord, CheckpointError> {
 pub fn load(path: &Path, device: &Device) -> Result<(Network, CheckpointRecord), CheckpointError> {
     let record = load_record(path)?;
     record.network.validate().map_err(|message| CheckpointError::Record { path: record_path(path), message })?;
-    let bytes = std::fs::read(path).map_err(|source| CheckpointError::Read { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|error| CheckpointError::Read { path: path.to_path_buf(), error })?;
     if let Some(expected) = record.weights_crc32 {
         let found = crc32fast::hash(&bytes);
         if found != expected {

@@ -35,12 +35,13 @@ pub enum PolicyError {
          (pass --checkpoint FILE, or train one: see README.md)"
     )]
     NoShippedModel(String),
-    #[error("checkpoint {path}: {source}")]
-    Checkpoint { path: String, source: CheckpointError },
+    // `error`, not `source`: the message holds it, and an error chain would print it twice.
+    #[error("checkpoint {path}: {error}")]
+    Checkpoint { path: String, error: CheckpointError },
     #[error("checkpoint {path} holds a `{found}` model, not `{name}`")]
     WrongPolicy { path: String, found: String, name: String },
-    #[error("checkpoint {path}: {source}")]
-    Weights { path: String, source: FastNetError },
+    #[error("checkpoint {path}: {error}")]
+    Weights { path: String, error: FastNetError },
     #[error(
         "checkpoint {path}: a `{name}` model needs the `{expected:?}` feature layout, its record says `{found:?}`"
     )]
@@ -121,8 +122,8 @@ impl PolicyOptions {
 /// no search.
 pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, opts: PolicyOptions) -> Result<ValuePolicy, PolicyError> {
     let shown = path.display().to_string();
-    let (network, record) = checkpoint::load(path, &Device::Cpu)
-        .map_err(|source| PolicyError::Checkpoint { path: shown.clone(), source })?;
+    let (network, record) =
+        checkpoint::load(path, &Device::Cpu).map_err(|error| PolicyError::Checkpoint { path: shown.clone(), error })?;
     if record.policy != name {
         return Err(PolicyError::WrongPolicy { path: shown, found: record.policy, name: name.to_string() });
     }
@@ -140,7 +141,7 @@ pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, opts: PolicyOption
     };
     let scale = trained.map_or(opts.reward_scale, |(_, _, s)| s);
     let mut policy = ValuePolicy::from_network(name, &network, record.actions, env.observed_humans, scale)
-        .map_err(|source| PolicyError::Weights { path: shown, source })?;
+        .map_err(|error| PolicyError::Weights { path: shown, error })?;
     match trained {
         Some((reward, gamma, _)) => policy.set_lookahead_reward(reward, gamma),
         None => policy.set_search_width(opts.search_width),
@@ -153,7 +154,7 @@ pub fn load_learned(name: &str, path: &Path, env: &EnvConfig, opts: PolicyOption
 pub fn load_as_trained(path: &Path) -> Result<(ValuePolicy, EnvConfig), PolicyError> {
     let shown = path.display().to_string();
     let record =
-        checkpoint::load_record(path).map_err(|source| PolicyError::Checkpoint { path: shown.clone(), source })?;
+        checkpoint::load_record(path).map_err(|error| PolicyError::Checkpoint { path: shown.clone(), error })?;
     let bad = |key: &'static str, message: String| PolicyError::TrainingEnv { path: shown.clone(), key, message };
     let env: EnvConfig = serde_json::from_value(record.config.get("env").cloned().unwrap_or_default())
         .map_err(|e| bad("config.env", e.to_string()))?;
@@ -183,11 +184,11 @@ pub fn from_bytes(
             found: network.layout,
         });
     }
-    let wrap = |source| PolicyError::Checkpoint { path: "received weights".into(), source };
+    let wrap = |error| PolicyError::Checkpoint { path: "received weights".into(), error };
     let mut net = Network::new(network, &Device::Cpu, 0).map_err(|e| wrap(CheckpointError::Candle(e)))?;
     checkpoint::load_bytes(&mut net, bytes).map_err(wrap)?;
     let mut policy = ValuePolicy::from_network(name, &net, actions.clone(), env.observed_humans, opts.reward_scale)
-        .map_err(|source| PolicyError::Weights { path: "received weights".into(), source })?;
+        .map_err(|error| PolicyError::Weights { path: "received weights".into(), error })?;
     if network.layout == FeatureLayout::SarlStar {
         policy.set_lookahead_reward(env.reward, env.gamma);
     } else {

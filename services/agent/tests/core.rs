@@ -267,3 +267,26 @@ fn gradients_stay_finite_with_empty_crowds() {
     probe.push(&state(&PEOPLE));
     assert!(values(&learner.online, &probe).iter().all(|v| v.is_finite()));
 }
+
+/// The error chain as anyhow's `{:#}` (what the CLI prints) walks it.
+fn chain(e: &dyn std::error::Error) -> String {
+    let mut text = e.to_string();
+    let mut next = e.source();
+    while let Some(cause) = next {
+        text += &format!(": {cause}");
+        next = cause.source();
+    }
+    text
+}
+
+#[test]
+fn a_missing_checkpoint_is_said_once_in_an_error_chain() {
+    let missing = std::path::Path::new("/no/such/dir/model.safetensors");
+    let e = checkpoint::load(missing, &Device::Cpu).err().expect("no such file");
+    let text = chain(&e);
+    assert_eq!(text.matches("/no/such/dir/model.json").count(), 1, "{text}");
+    let e = socialstar_agent::registry::load_as_trained(missing).err().expect("no such file");
+    let text = chain(&e);
+    assert_eq!(text.matches("No such file").count(), 1, "{text}");
+    assert!(text.starts_with("checkpoint /no/such/dir/model.safetensors: cannot read"), "{text}");
+}

@@ -7,23 +7,15 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     /// The output's parent directory could not be created.
-    #[error("cannot create the directory {dir} for {path}: {source}")]
-    CreateDir {
-        path: PathBuf,
-        dir: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    // `error`, not a `#[source]`: the message holds it, and an error chain would print it twice.
+    #[error("cannot create the directory {dir} for {path}: {error}")]
+    CreateDir { path: PathBuf, dir: PathBuf, error: std::io::Error },
     /// The figure could not be drawn.
     #[error("cannot draw {path}: {message}")]
     Draw { path: PathBuf, message: String },
     /// The SVG could not be written.
-    #[error("cannot write {path}: {source}")]
-    Write {
-        path: PathBuf,
-        #[source]
-        source: std::io::Error,
-    },
+    #[error("cannot write {path}: {error}")]
+    Write { path: PathBuf, error: std::io::Error },
     /// A table could not be written as CSV.
     #[error("table {table}: {message}")]
     Table { table: String, message: String },

@@ -25,8 +25,9 @@ pub const SHIPPED: [(&str, &str); 7] = [
 /// What went wrong reading a scenario. Every variant names its source (a file or a name).
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("cannot read scenario file {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    // Not `source`: the message already holds it, and an error chain would print it twice.
+    #[error("cannot read scenario file {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("{source_name}: {message}")]
     Parse { source_name: String, message: String },
     #[error("{source_name}: `{key}` {problem}")]
@@ -256,14 +257,14 @@ impl Scenario {
             let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
             return Err(ScenarioError::Io {
                 path: name_or_path.to_string(),
-                source: std::io::Error::new(
+                error: std::io::Error::new(
                     std::io::ErrorKind::NotFound,
                     format!("no such file, and not a shipped scenario ({})", names.join(", ")),
                 ),
             });
         }
         let text = std::fs::read_to_string(path)
-            .map_err(|source| ScenarioError::Io { path: name_or_path.to_string(), source })?;
+            .map_err(|error| ScenarioError::Io { path: name_or_path.to_string(), error })?;
         Self::from_toml(&text, name_or_path, limits)
     }
 
@@ -507,6 +508,20 @@ pub(crate) fn scenario_text(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_missing_scenario_is_said_once_in_an_error_chain() {
+        let e = Scenario::load("no/such/scenario.toml").unwrap_err();
+        // As anyhow's `{:#}` (what the CLI prints) walks it.
+        let mut chain = e.to_string();
+        let mut next = std::error::Error::source(&e);
+        while let Some(cause) = next {
+            chain += &format!(": {cause}");
+            next = cause.source();
+        }
+        assert_eq!(chain.matches("not a shipped scenario").count(), 1, "{chain}");
+        assert!(chain.contains("no/such/scenario.toml"), "{chain}");
+    }
     use rand::SeedableRng;
 
     #[test]
