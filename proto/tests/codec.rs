@@ -1,5 +1,6 @@
 //! The binary codec: round trips of every message, and every way a frame is refused.
 
+mod common;
 use proptest::collection::vec;
 use proptest::prelude::*;
 use socialstar_proto::{
@@ -25,23 +26,8 @@ fn name() -> impl Strategy<Value = String> {
     "[a-z0-9-]{1,20}"
 }
 
-fn joint_state() -> impl Strategy<Value = JointState> {
-    (proptest::array::uniform6(float()), vec(proptest::array::uniform5(float()), 0..10))
-        .prop_map(|(robot, humans)| JointState { robot, humans })
-}
-
 fn transition() -> impl Strategy<Value = Transition> {
-    (joint_state(), any::<u16>(), float(), joint_state(), any::<bool>(), any::<bool>(), float()).prop_map(
-        |(state, action, reward, next_state, terminated, truncated, dt)| Transition {
-            state,
-            action,
-            reward,
-            next_state,
-            terminated,
-            truncated,
-            dt,
-        },
-    )
+    common::transition(float, 10)
 }
 
 fn batch() -> impl Strategy<Value = TransitionBatch> {

@@ -14,6 +14,7 @@ mod eval;
 #[path = "../../fuzz/props/mutate_bytes.rs"]
 mod mutate;
 
+mod common;
 use mutate::{apply_bytes, byte_mutation, varint, INTERESTING_U64};
 use proptest::collection::vec;
 use proptest::prelude::*;
@@ -40,23 +41,8 @@ fn name() -> impl Strategy<Value = String> {
     "[A-Za-z0-9_.-]{1,64}"
 }
 
-fn joint_state() -> impl Strategy<Value = JointState> {
-    (proptest::array::uniform6(float()), vec(proptest::array::uniform5(float()), 0..8))
-        .prop_map(|(robot, humans)| JointState { robot, humans })
-}
-
 fn transition() -> impl Strategy<Value = Transition> {
-    (joint_state(), any::<u16>(), float(), joint_state(), any::<bool>(), any::<bool>(), float()).prop_map(
-        |(state, action, reward, next_state, terminated, truncated, dt)| Transition {
-            state,
-            action,
-            reward,
-            next_state,
-            terminated,
-            truncated,
-            dt,
-        },
-    )
+    common::transition(float, 8)
 }
 
 fn outcome() -> impl Strategy<Value = Outcome> {
