@@ -89,7 +89,17 @@ fn bad_input_is_refused_with_a_message_that_names_it() {
             vec!["--scenario".into(), "paper_s1".into(), "--policy".into(), "teleport".into()],
             "unknown policy `teleport`",
         ),
-        (vec!["--scenario".into(), "paper_s1".into(), "--policy".into(), "iarl".into()], "not built yet"),
+        (
+            vec![
+                "--scenario".into(),
+                "paper_s1".into(),
+                "--policy".into(),
+                "iarl".into(),
+                "--checkpoint".into(),
+                dir.path().join("none.safetensors").display().to_string(),
+            ],
+            "none.json",
+        ),
         (
             vec![
                 "--scenario".into(),

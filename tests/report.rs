@@ -67,6 +67,11 @@ fn sarl_shipped() -> bool {
     Path::new(MANIFEST).join("configs/models/sarl-star.safetensors").is_file()
 }
 
+/// Whether IARL has a model shipped.
+fn iarl_shipped() -> bool {
+    Path::new(MANIFEST).join("configs/models/iarl.safetensors").is_file()
+}
+
 fn strings(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| s.to_string()).collect()
 }
@@ -165,7 +170,9 @@ fn report_has_the_papers_tables_runs_every_policy_and_is_deterministic() {
         let first: Vec<&str> = rows.iter().map(|r| r[0].as_str()).collect();
         assert_eq!(first, ["1", "2", "3", "4", "5", "Mean", "Successes (not in the paper)"]);
         assert_eq!((rows[0][3].as_str(), rows[0][5].as_str(), rows[0][7].as_str()), (sa1, sarl1, iarl1));
-        assert_eq!(rows[0][6], "not built", "IARL is reserved and not built");
+        if !iarl_shipped() {
+            assert_eq!(rows[0][6], "not available", "IARL has no model shipped");
+        }
         for row in &rows[..5] {
             // A time, or the outcome of a trial that did not reach the goal.
             let ok = |c: &str| c.parse::<f64>().is_ok() || ["collision", "timeout"].contains(&c);
@@ -214,12 +221,14 @@ fn report_has_the_papers_tables_runs_every_policy_and_is_deterministic() {
     let index = text(&fa[Path::new("index.md")]);
     assert!(index.contains("## Does Social A\\* beat SARL\\* on scenario 4 (the wall)?"), "{index}");
     if sarl {
-        assert!(!index.contains("not available (no model shipped)"));
+        assert!(!index.contains("**Not decided: SARL"), "{index}");
         assert!(index.contains("**Yes") || index.contains("**No"), "{index}");
     } else {
         assert!(index.contains("**Not decided: SARL\\* is not available (no model shipped).**"), "{index}");
     }
-    assert!(index.contains("reserved, not built in this version"));
+    if !iarl_shipped() {
+        assert!(index.contains("not available (no model shipped)"), "{index}");
+    }
     assert!(index.contains("## Quality bar: ") && index.contains("met"));
     assert!(index.contains("## Scenario families (`socialstar suite`)") && index.contains("suite/suite.md"));
     assert!(index.contains("## Start-position sweep (paper_s1)"), "{index}");
@@ -285,13 +294,14 @@ fn bad_flags_exit_non_zero_naming_what_is_wrong() {
     let garbage_arg = format!("social-astar={}", garbage.display());
     let missing_arg = format!("social-astar={}", missing.display());
     let orca_arg = format!("orca={}", garbage.display());
+    let iarl_arg = format!("iarl={}", garbage.display());
     let cases: Vec<(Vec<&str>, Vec<&str>)> = vec![
         (vec!["--checkpoint", "foo"], vec!["POLICY=FILE", "foo"]),
         (vec!["--checkpoint", "foo=x.safetensors"], vec!["unknown policy `foo`"]),
         (vec!["--checkpoint", &missing_arg], vec!["no such file", "missing.safetensors"]),
         (vec!["--checkpoint", &garbage_arg], vec!["garbage.safetensors"]),
         (vec!["--checkpoint", &orca_arg], vec!["`orca` is not learned"]),
-        (vec!["--checkpoint", "iarl=x.safetensors"], vec!["iarl", "not built"]),
+        (vec!["--checkpoint", &iarl_arg], vec!["garbage"]),
         (vec!["--circle-episodes", "0"], vec!["--circle-episodes"]),
         (vec!["--threads", "0"], vec!["--threads"]),
         (vec!["--suite-seeds", "100001"], vec!["--suite-seeds"]),

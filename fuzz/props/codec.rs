@@ -2,8 +2,8 @@
 
 use super::alloc::peak_during;
 use socialstar_proto::{
-    decode, encode, DecodeError, EpisodeSummary, Message, PriorityUpdate, SampleReply, SampleRequest, StreamDemand,
-    TransitionBatch, Weights, DECODE_REASONS, HEADER_LEN, MAGIC, MAX_PAYLOAD, SCHEMA_VERSION,
+    decode, encode, DecodeError, EpisodeSummary, Message, PriorityUpdate, RolloutSegment, SampleReply, SampleRequest,
+    StreamDemand, TransitionBatch, Weights, DECODE_REASONS, HEADER_LEN, MAGIC, MAX_PAYLOAD, SCHEMA_VERSION,
 };
 use std::fmt::Debug;
 
@@ -79,6 +79,7 @@ pub fn check_frame(bytes: &[u8]) -> usize {
         check_as::<SampleReply>(bytes).is_ok(),
         check_as::<PriorityUpdate>(bytes).is_ok(),
         check_as::<StreamDemand>(bytes).is_ok(),
+        check_as::<RolloutSegment>(bytes).is_ok(),
     ]
     .into_iter()
     .filter(|&ok| ok)

@@ -9,7 +9,7 @@
 //! ```
 
 use crate::messages::{
-    EpisodeSummary, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, TransitionBatch, Weights,
+    EpisodeSummary, PriorityUpdate, RolloutSegment, SampleReply, SampleRequest, StreamDemand, TransitionBatch, Weights,
 };
 use bincode::config::{Configuration, LittleEndian, Varint};
 use serde::de::DeserializeOwned;
@@ -73,6 +73,23 @@ impl Message for EpisodeSummary {
 
     fn size_hint(&self) -> usize {
         64 + self.worker.len() + self.scenario.len()
+    }
+}
+
+impl sealed::Sealed for RolloutSegment {}
+impl Message for RolloutSegment {
+    const KIND: u8 = 8;
+
+    fn check(&self) -> Result<(), DecodeError> {
+        match self.problem() {
+            None => Ok(()),
+            Some(detail) => Err(DecodeError::Malformed { detail }),
+        }
+    }
+
+    fn size_hint(&self) -> usize {
+        let step = self.steps.first().map_or(0, |s| 4 * (s.robot.len() + s.edges.len() + s.mask.len()) + 32);
+        48 + self.worker.len() + 4 * self.hidden0.len() + self.steps.len() * step
     }
 }
 
@@ -258,7 +275,7 @@ pub fn peek_kind(bytes: &[u8]) -> Result<u8, DecodeError> {
 
 /// Every message's kind byte, one per [`Message`] implementation. The kind bytes are part of
 /// the schema: the check below keeps them distinct, at compile time.
-pub const MESSAGE_KINDS: [u8; 7] = [
+pub const MESSAGE_KINDS: [u8; 8] = [
     TransitionBatch::KIND,
     EpisodeSummary::KIND,
     Weights::KIND,
@@ -266,6 +283,7 @@ pub const MESSAGE_KINDS: [u8; 7] = [
     SampleReply::KIND,
     PriorityUpdate::KIND,
     StreamDemand::KIND,
+    RolloutSegment::KIND,
 ];
 
 const _: () = {

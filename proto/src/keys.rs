@@ -6,6 +6,7 @@
 //! |---------------------------------------|----------------------------------------|---------|
 //! | `socialstar/<run>/transitions/<worker>` | batches of transitions of one worker | binary `TransitionBatch` |
 //! | `socialstar/<run>/episodes/<worker>`  | one summary per finished episode       | binary `EpisodeSummary` |
+//! | `socialstar/<run>/rollouts/<worker>`  | PPO rollout segments of one worker     | binary `RolloutSegment` |
 //! | `socialstar/<run>/weights/policy`     | the online network                     | binary `Weights` |
 //! | `socialstar/<run>/weights/target`     | the target network                     | binary `Weights` |
 //! | `socialstar/<run>/weights/average`    | the Polyak average (what checkpoints hold) | binary `Weights` |
@@ -47,7 +48,7 @@ pub const MAX_NAME_LEN: usize = 64;
 pub const MAX_KEY_LEN: usize = PREFIX.len() + 4 * (MAX_NAME_LEN + 1);
 
 /// Every label [`kind_of`] can return, e.g. to pre-register Prometheus label values.
-pub const KINDS: [&str; 7] = ["transitions", "episodes", "weights", "replay", "eval", "alive", "unknown"];
+pub const KINDS: [&str; 8] = ["transitions", "episodes", "rollouts", "weights", "replay", "eval", "alive", "unknown"];
 
 /// What is wrong with a name; see [`KeyError`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -152,6 +153,20 @@ pub fn episodes(run: &str, worker: &str) -> String {
 pub fn episodes_all(run: &str) -> String {
     debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
     format!("{PREFIX}/{run}/episodes/*")
+}
+
+/// `socialstar/<run>/rollouts/<worker>`: a worker's `RolloutSegment`s (PPO). Both names must
+/// have passed [`check_name`].
+pub fn rollouts(run: &str, worker: &str) -> String {
+    debug_assert!(checked(&[run, worker]), "unchecked name in key: {run:?}, {worker:?}");
+    format!("{PREFIX}/{run}/rollouts/{worker}")
+}
+
+/// `socialstar/<run>/rollouts/*`: every worker's rollout segments. `run` must have passed
+/// [`check_name`].
+pub fn rollouts_all(run: &str) -> String {
+    debug_assert!(checked(&[run]), "unchecked name in key: {run:?}");
+    format!("{PREFIX}/{run}/rollouts/*")
 }
 
 /// `socialstar/<run>/weights/policy`: the online network's `Weights`, published by the learner.
@@ -350,6 +365,13 @@ pub const FAMILIES: &[KeyFamily] = &[
         uses: &[(Role::Worker, Access::Put), (Role::Operator, Access::Subscribe)],
     },
     KeyFamily {
+        layout: "socialstar/<run>/rollouts/<worker>",
+        builders: &["rollouts", "rollouts_all"],
+        key: |run, worker| rollouts(run, worker),
+        own_name: true,
+        uses: &[(Role::Worker, Access::Put), (Role::Learner, Access::Subscribe)],
+    },
+    KeyFamily {
         layout: "socialstar/<run>/weights/policy",
         builders: &["weights_policy", "weights_all"],
         key: |run, _| weights_policy(run),
@@ -472,6 +494,7 @@ fn parse(key: &str) -> Option<Parsed<'_>> {
     let (kind, worker) = match (kind, a, b) {
         ("transitions", Some(w), None) if is_name(w) => ("transitions", Some(w)),
         ("episodes", Some(w), None) if is_name(w) => ("episodes", Some(w)),
+        ("rollouts", Some(w), None) if is_name(w) => ("rollouts", Some(w)),
         ("weights", Some("policy" | "target" | "average"), None) => ("weights", None),
         ("replay", Some("sample" | "priorities" | "demand"), None) => ("replay", None),
         ("replay", Some("stream"), Some(l)) if is_name(l) => ("replay", None),
@@ -482,7 +505,7 @@ fn parse(key: &str) -> Option<Parsed<'_>> {
     Some(Parsed { run, kind, worker })
 }
 
-/// The kind of a received key, one of [`KINDS`]: `transitions`, `episodes`, `weights`,
+/// The kind of a received key, one of [`KINDS`]: `transitions`, `episodes`, `rollouts`, `weights`,
 /// `replay`, `eval`, `alive`, or `unknown` for anything not of exactly our layout (wildcards,
 /// extra levels, bad names, keys longer than [`MAX_KEY_LEN`]). Bounded, so fit for a
 /// Prometheus label.
@@ -490,7 +513,7 @@ pub fn kind_of(key: &str) -> &'static str {
     parse(key).map_or("unknown", |p| p.kind)
 }
 
-/// The worker id of a `transitions` or `episodes` key, `None` for any other key.
+/// The worker id of a `transitions`, `episodes` or `rollouts` key, `None` for any other key.
 pub fn worker_of(key: &str) -> Option<&str> {
     parse(key).and_then(|p| p.worker)
 }
@@ -510,6 +533,9 @@ mod tests {
         assert_eq!(transitions_all("default"), "socialstar/default/transitions/*");
         assert_eq!(episodes("default", "w1"), "socialstar/default/episodes/w1");
         assert_eq!(episodes_all("default"), "socialstar/default/episodes/*");
+        assert_eq!(rollouts("default", "w1"), "socialstar/default/rollouts/w1");
+        assert_eq!(rollouts_all("default"), "socialstar/default/rollouts/*");
+        assert_eq!((kind_of(&rollouts("r", "w1")), worker_of(&rollouts("r", "w1"))), ("rollouts", Some("w1")));
         assert_eq!(weights_policy("default"), "socialstar/default/weights/policy");
         assert_eq!(weights_target("default"), "socialstar/default/weights/target");
         assert_eq!(weights_average("default"), "socialstar/default/weights/average");

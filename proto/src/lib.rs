@@ -10,6 +10,7 @@
 //! ```text
 //! socialstar/<run>/transitions/<worker>     TransitionBatch   (binary)  worker → replay
 //! socialstar/<run>/episodes/<worker>        EpisodeSummary    (binary)  worker → `socialstar train`, monitors
+//! socialstar/<run>/rollouts/<worker>        RolloutSegment    (binary)  worker → learner (PPO)
 //! socialstar/<run>/weights/policy           Weights           (binary)  learner → workers, evaluator
 //! socialstar/<run>/weights/target           Weights           (binary)  learner → (no subscriber here)
 //! socialstar/<run>/weights/average          Weights           (binary)  learner → evaluator (Polyak average)
@@ -28,7 +29,7 @@
 //! # Payloads
 //!
 //! Binary messages ([`Message`]: [`TransitionBatch`], [`EpisodeSummary`], [`Weights`],
-//! [`SampleRequest`], [`SampleReply`], [`PriorityUpdate`], [`StreamDemand`]) travel as one
+//! [`SampleRequest`], [`SampleReply`], [`PriorityUpdate`], [`StreamDemand`], [`RolloutSegment`]) travel as one
 //! frame made by [`encode`] / [`encode_into`] and read by [`decode`]:
 //!
 //! ```text
@@ -71,7 +72,8 @@ pub use eval::{
 };
 pub use keys::{check_name, KeyError};
 pub use messages::{
-    unix_ns_now, EpisodeSummary, PriorityUpdate, SampleReply, SampleRequest, StreamDemand, Transition, TransitionBatch,
-    TransitionItem, Weights, WeightsKind, MAX_DT, MAX_HUMANS, MAX_REWARD_ABS, MAX_STATE_ABS,
+    unix_ns_now, EpisodeSummary, PriorityUpdate, RolloutSegment, RolloutStep, SampleReply, SampleRequest, StreamDemand,
+    Transition, TransitionBatch, TransitionItem, Weights, WeightsKind, MAX_DT, MAX_HUMANS, MAX_REWARD_ABS,
+    MAX_ROLLOUT_STEPS, MAX_ROLLOUT_WIDTH, MAX_STATE_ABS,
 };
 pub use socialstar_sim::env::{JointState, Outcome};

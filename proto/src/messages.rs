@@ -109,6 +109,84 @@ pub struct EpisodeSummary {
     pub demonstration: bool,
 }
 
+/// One decision of a PPO rollout: the policy's graph observation (flat, as IARL's network
+/// reads it), what it did and what it got.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RolloutStep {
+    /// The robot node and temporal edge.
+    pub robot: Vec<f32>,
+    /// Per-person edges, slots × edge width, nearest first.
+    pub edges: Vec<f32>,
+    /// 1 for a slot the attention reads, 0 for padding (one value per slot).
+    pub mask: Vec<f32>,
+    /// An episode begins at this step (the GRU state is reset before it).
+    pub start: bool,
+    /// The command as sampled, and its log-probability under the acting policy.
+    pub action: [f32; 2],
+    pub log_prob: f32,
+    /// V of this step's observation.
+    pub value: f32,
+    pub reward: f32,
+    /// The episode ended with this step (success, collision or timeout).
+    pub done: bool,
+}
+
+/// The most steps a rollout segment may hold.
+pub const MAX_ROLLOUT_STEPS: usize = 4096;
+/// The most values of one observation part, or of a GRU state, in a rollout segment.
+pub const MAX_ROLLOUT_WIDTH: usize = 8192;
+
+/// What a worker in rollout mode publishes on `keys::rollouts(run, worker)`: a fixed-length
+/// stretch of one environment's experience, all acted by one policy version (PPO's unit of
+/// on-policy data). The learner drops it if that version is no longer current.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RolloutSegment {
+    #[serde(deserialize_with = "text::deserialize")]
+    pub worker: String,
+    /// `Weights::epoch` and `Weights::version` of the policy that acted.
+    pub epoch: u64,
+    pub policy_version: u64,
+    /// The GRU state before the first step.
+    pub hidden0: Vec<f32>,
+    pub steps: Vec<RolloutStep>,
+    /// V of the observation after the last step (unused if that step ended an episode).
+    pub bootstrap: f32,
+}
+
+impl RolloutSegment {
+    /// Why the segment cannot be trained on, if it cannot: no step or too many, parts of
+    /// different widths from step to step, a mask value other than 0 or 1, or a number that is
+    /// not finite or beyond the wire's bounds ([`MAX_STATE_ABS`], [`MAX_REWARD_ABS`]).
+    pub fn problem(&self) -> Option<String> {
+        let Some(first) = self.steps.first() else { return Some("a rollout segment with no step".into()) };
+        if self.steps.len() > MAX_ROLLOUT_STEPS {
+            return Some(format!("{} steps, at most {MAX_ROLLOUT_STEPS}", self.steps.len()));
+        }
+        let widths = (first.robot.len(), first.edges.len(), first.mask.len());
+        if [widths.0, widths.1, widths.2, self.hidden0.len()].iter().any(|w| *w > MAX_ROLLOUT_WIDTH) {
+            return Some(format!("a part wider than {MAX_ROLLOUT_WIDTH} values"));
+        }
+        let bounded = |x: &f32| x.is_finite() && x.abs() <= MAX_STATE_ABS;
+        if !self.hidden0.iter().all(bounded) || !self.bootstrap.is_finite() || self.bootstrap.abs() > MAX_REWARD_ABS {
+            return Some("a non-finite or out-of-bounds GRU state or bootstrap value".into());
+        }
+        for (i, s) in self.steps.iter().enumerate() {
+            if (s.robot.len(), s.edges.len(), s.mask.len()) != widths {
+                return Some(format!("step {i}'s observation has other widths than step 0's"));
+            }
+            let numbers = s.robot.iter().chain(&s.edges).chain(&s.action).chain([&s.log_prob]);
+            let returns = [s.value, s.reward].iter().all(|x| x.is_finite() && x.abs() <= MAX_REWARD_ABS);
+            if !numbers.clone().all(bounded) || !returns {
+                return Some(format!("step {i} holds a non-finite or out-of-bounds number"));
+            }
+            if !s.mask.iter().all(|m| *m == 0.0 || *m == 1.0) {
+                return Some(format!("step {i}'s mask holds a value other than 0 or 1"));
+            }
+        }
+        None
+    }
+}
+
 /// Which network a [`Weights`] message holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum WeightsKind {

@@ -4,9 +4,9 @@ mod common;
 use proptest::collection::vec;
 use proptest::prelude::*;
 use socialstar_proto::{
-    decode, encode, encode_into, DecodeError, EpisodeSummary, Message, PriorityUpdate, SampleReply, SampleRequest,
-    StreamDemand, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind, DECODE_REASONS, HEADER_LEN,
-    MESSAGE_KINDS, SCHEMA_VERSION,
+    decode, encode, encode_into, DecodeError, EpisodeSummary, Message, PriorityUpdate, RolloutSegment, RolloutStep,
+    SampleReply, SampleRequest, StreamDemand, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind,
+    DECODE_REASONS, HEADER_LEN, MESSAGE_KINDS, SCHEMA_VERSION,
 };
 use socialstar_sim::env::{JointState, Outcome};
 
@@ -139,7 +139,7 @@ proptest! {
 
     /// Random bytes, and random bytes behind a valid header, are refused, never a panic.
     #[test]
-    fn random_bytes_never_panic(bytes in vec(any::<u8>(), 0..512), kind in 1u8..=7) {
+    fn random_bytes_never_panic(bytes in vec(any::<u8>(), 0..512), kind in 1u8..=8) {
         let mut framed = b"SSTR".to_vec();
         framed.extend_from_slice(&SCHEMA_VERSION.to_le_bytes());
         framed.push(kind);
@@ -152,6 +152,7 @@ proptest! {
             check_reason(decode::<SampleReply>(b))?;
             check_reason(decode::<PriorityUpdate>(b))?;
             check_reason(decode::<StreamDemand>(b))?;
+            check_reason(decode::<RolloutSegment>(b))?;
         }
     }
 
@@ -307,11 +308,11 @@ fn garbage_payload_is_malformed() {
 }
 
 #[test]
-fn the_kind_bytes_are_one_to_seven_and_random_frames_test_them_all() {
+fn the_kind_bytes_are_one_to_eight_and_random_frames_test_them_all() {
     let mut kinds = MESSAGE_KINDS.to_vec();
     kinds.sort_unstable();
-    // `random_bytes_never_panic` frames kinds 1..=7: a new message must widen it too.
-    assert_eq!(kinds, (1..=7).collect::<Vec<u8>>());
+    // `random_bytes_never_panic` frames kinds 1..=8: a new message must widen it too.
+    assert_eq!(kinds, (1..=8).collect::<Vec<u8>>());
 }
 
 #[test]
@@ -328,4 +329,47 @@ fn every_reason_has_a_label() {
     ];
     let labels: Vec<&str> = errors.iter().map(DecodeError::reason).collect();
     assert_eq!(labels, DECODE_REASONS);
+}
+
+fn rollout() -> RolloutSegment {
+    let step = RolloutStep {
+        robot: vec![0.5; 9],
+        edges: vec![1.0, -2.0, 15.0, 15.0],
+        mask: vec![1.0, 0.0],
+        start: true,
+        action: [0.3, -0.1],
+        log_prob: -1.2,
+        value: 0.7,
+        reward: -0.25,
+        done: false,
+    };
+    RolloutSegment {
+        worker: "worker-0".into(),
+        epoch: 2,
+        policy_version: 5,
+        hidden0: vec![0.0; 4],
+        steps: vec![step.clone(), RolloutStep { start: false, done: true, ..step }],
+        bootstrap: 0.0,
+    }
+}
+
+#[test]
+fn a_rollout_segment_round_trips_and_an_untrainable_one_is_refused() {
+    let seg = rollout();
+    assert_eq!(decode::<RolloutSegment>(&encode(&seg)).unwrap(), seg);
+    let mut empty = rollout();
+    empty.steps.clear();
+    let mut nan = rollout();
+    nan.steps[1].reward = f32::NAN;
+    let mut ragged = rollout();
+    ragged.steps[1].edges.push(0.0);
+    let mut mask = rollout();
+    mask.steps[0].mask[1] = 0.5;
+    let mut huge = rollout();
+    huge.hidden0[0] = 1e9;
+    for (bad, why) in [(empty, "no step"), (nan, "step 1"), (ragged, "widths"), (mask, "mask"), (huge, "GRU state")] {
+        let e = decode::<RolloutSegment>(&encode(&bad)).unwrap_err();
+        assert_eq!(e.reason(), "malformed");
+        assert!(e.to_string().contains(why), "{e}");
+    }
 }

@@ -21,9 +21,9 @@ use proptest::prelude::*;
 use proptest::sample::{select, Index};
 use proptest::strategy::ValueTree;
 use socialstar_proto::{
-    decode, encode, encode_eval_reply, DecodeError, EpisodeSummary, EvalReply, Message, PriorityUpdate, SampleReply,
-    SampleRequest, StreamDemand, Transition, TransitionBatch, TransitionItem, Weights, WeightsKind, HEADER_LEN,
-    MESSAGE_KINDS, SCHEMA_VERSION,
+    decode, encode, encode_eval_reply, DecodeError, EpisodeSummary, EvalReply, Message, PriorityUpdate, RolloutSegment,
+    RolloutStep, SampleReply, SampleRequest, StreamDemand, Transition, TransitionBatch, TransitionItem, Weights,
+    WeightsKind, HEADER_LEN, MESSAGE_KINDS, SCHEMA_VERSION,
 };
 use socialstar_sim::env::{JointState, Outcome};
 use socialstar_sim::eval::{EpisodeRecord, MeanStd, Metrics};
@@ -119,6 +119,24 @@ fn valid_frame() -> impl Strategy<Value = Vec<u8>> {
     });
     let demand = (name(), any::<u32>(), any::<u64>())
         .prop_map(|(learner, n, wanted_total)| encode(&StreamDemand { learner, n, wanted_total }));
+    let step = (vec(-1e3f32..1e3, 9), vec(-20f32..20.0, 0..12), any::<bool>(), any::<bool>(), -1e3f32..1e3).prop_map(
+        |(robot, edges, start, done, x)| RolloutStep {
+            robot,
+            mask: vec![1.0; edges.len() / 2],
+            edges: edges[..edges.len() / 2 * 2].to_vec(),
+            start,
+            action: [x, -x],
+            log_prob: x / 10.0,
+            value: x,
+            reward: -x,
+            done,
+        },
+    );
+    let rollout = (name(), any::<u64>(), any::<u64>(), vec(-1f32..1.0, 0..8), step, 1usize..4).prop_map(
+        |(worker, epoch, policy_version, hidden0, step, n)| {
+            encode(&RolloutSegment { worker, epoch, policy_version, hidden0, steps: vec![step; n], bootstrap: 0.5 })
+        },
+    );
     prop_oneof![
         batch,
         episode,
@@ -127,6 +145,7 @@ fn valid_frame() -> impl Strategy<Value = Vec<u8>> {
         reply,
         priorities,
         demand,
+        rollout,
     ]
 }
 
@@ -140,6 +159,7 @@ fn check_own_kind(bytes: &[u8], kind: u8) -> Result<(), DecodeError> {
         SampleReply::KIND => codec::check_as::<SampleReply>(bytes).map(drop),
         PriorityUpdate::KIND => codec::check_as::<PriorityUpdate>(bytes).map(drop),
         StreamDemand::KIND => codec::check_as::<StreamDemand>(bytes).map(drop),
+        RolloutSegment::KIND => codec::check_as::<RolloutSegment>(bytes).map(drop),
         k => panic!("kind {k} is in MESSAGE_KINDS but not here nor in fuzz/props/codec.rs"),
     }
 }
@@ -147,18 +167,18 @@ fn check_own_kind(bytes: &[u8], kind: u8) -> Result<(), DecodeError> {
 #[test]
 fn the_allocator_counts_and_every_kind_is_fuzzed() {
     alloc::assert_counting();
-    // check_frame and check_own_kind list the seven kinds by type: a new kind must join them.
+    // check_frame and check_own_kind list the eight kinds by type: a new kind must join them.
     let mut kinds = MESSAGE_KINDS.to_vec();
     kinds.sort_unstable();
-    assert_eq!(kinds, (1..=7).collect::<Vec<u8>>());
+    assert_eq!(kinds, (1..=8).collect::<Vec<u8>>());
     let mut runner = proptest::test_runner::TestRunner::deterministic();
-    let mut seen = [false; 8];
+    let mut seen = [false; 9];
     for _ in 0..2000 {
         let frame = valid_frame().new_tree(&mut runner).map(|t| t.current()).unwrap_or_default();
         assert_eq!(codec::check_frame(&frame), 1, "a valid frame is accepted as exactly one kind");
         seen[frame[6] as usize] = true;
     }
-    assert_eq!(seen, [false, true, true, true, true, true, true, true], "valid_frame draws every kind");
+    assert_eq!(seen, [false, true, true, true, true, true, true, true, true], "valid_frame draws every kind");
 }
 
 /// A string field whose length claims far more bytes than the frame holds must not make the

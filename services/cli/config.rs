@@ -23,6 +23,8 @@ pub struct Config {
     pub agent: AgentConfig,
     /// The Zenoh services' own settings.
     pub cluster: ClusterConfig,
+    /// IARL's network, PPO and training run (used when `cluster.learner.algorithm = "ppo"`).
+    pub iarl: socialstar_agent::iarl::train::IarlConfig,
 }
 
 /// `[cluster.*]`: each service's settings.
@@ -148,6 +150,7 @@ impl Config {
         e.sfm.validate().map_err(|m| anyhow::anyhow!("in [env.sfm]: {m}"))?;
         e.orca.validate().map_err(|m| anyhow::anyhow!("in [env.orca]: {m}"))?;
         self.agent.validate().map_err(|m| anyhow::anyhow!("in [agent]: {m}"))?;
+        self.iarl.validate().map_err(|m| anyhow::anyhow!("in [iarl]: {m}"))?;
         self.cluster.validate()
     }
 }

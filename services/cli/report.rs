@@ -24,9 +24,6 @@ pub(crate) const POLICIES: [(&str, &str); 6] = [
     ("astar-follow", "A* follow"),
 ];
 
-/// Reserved policies nobody is building: their column says "not built", not "no model".
-const NOT_PLANNED: [&str; 1] = ["iarl"];
-
 #[derive(Debug, Args)]
 pub struct ReportArgs {
     /// Weights for a learned policy, POLICY=FILE (repeatable; e.g. sarl-star=runs/sarl/model.safetensors).
@@ -159,12 +156,6 @@ pub(crate) fn resolve(name: &str, given: Option<&Path>, cfg: &Config) -> Result<
         Some(p) => (p.to_path_buf(), p.display().to_string()),
         None => match registry::shipped_model(name) {
             Some(p) => (p, format!("configs/models/{name}.safetensors (shipped)")),
-            None if NOT_PLANNED.contains(&name) => {
-                return Ok(PolicyStatus::Unavailable {
-                    cell: "not built".into(),
-                    reason: "reserved, not built in this version".into(),
-                })
-            }
             None => {
                 return Ok(PolicyStatus::Unavailable {
                     cell: "not available".into(),
@@ -190,15 +181,19 @@ pub(crate) fn resolve(name: &str, given: Option<&Path>, cfg: &Config) -> Result<
     // Load it once here, so that a bad model is an error naming the file before any episode.
     make().map_err(|e| anyhow::anyhow!("{e}")).with_context(|| format!("loading the model of `{name}`"))?;
     // A zero in the record means "not recorded" (the cluster counts steps, not episodes).
-    let summary = checkpoint::load_record(&path).ok().map(|r| {
-        let mut parts = vec![format!("policy `{}`", r.policy)];
-        if r.env_steps > 0 {
-            parts.push(format!("{} env steps", r.env_steps));
+    // Read as plain JSON: every learned policy's record has these keys, whatever its network.
+    let record: Option<serde_json::Value> =
+        std::fs::read_to_string(checkpoint::record_path(&path)).ok().and_then(|text| serde_json::from_str(&text).ok());
+    let summary = record.map(|r| {
+        let count = |key: &str| r.get(key).and_then(|v| v.as_u64()).unwrap_or(0);
+        let mut parts = vec![format!("policy `{}`", r.get("policy").and_then(|p| p.as_str()).unwrap_or(name))];
+        if count("env_steps") > 0 {
+            parts.push(format!("{} env steps", count("env_steps")));
         }
-        if r.episodes > 0 {
-            parts.push(format!("{} episodes", r.episodes));
+        if count("episodes") > 0 {
+            parts.push(format!("{} episodes", count("episodes")));
         }
-        parts.push(format!("training seed {}", r.seed));
+        parts.push(format!("training seed {}", count("seed")));
         parts.join(", ")
     });
     let train_log = socialstar_report::train_log::beside(&path).map(|log| {
@@ -259,7 +254,6 @@ mod tests {
         let cases = [
             (vec![arg("foo", &file)], "unknown policy `foo`"),
             (vec![arg("orca", &file)], "not learned"),
-            (vec![arg("iarl", &file)], "not built"),
             (vec![arg("social-astar", &dir.path().join("none.safetensors"))], "no such file"),
             (vec![arg("social-astar", &file), arg("social-astar", &file)], "given twice"),
         ];

@@ -13,6 +13,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use socialstar_agent::checkpoint;
+use socialstar_agent::iarl::Algorithm;
 use socialstar_agent::train::{train, LogRow};
 use socialstar_report::train_log::TrainLogRow;
 use socialstar_sim::env::Env;
@@ -64,6 +65,15 @@ pub fn run(args: TrainArgs) -> Result<()> {
     }
     let out = &args.out;
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    if cfg.cluster.learner.algorithm == Algorithm::Ppo {
+        if let Some(m) = args.max_minutes {
+            cfg.iarl.max_wall_time_s = m * 60.0;
+        }
+        if let Some(s) = args.seed {
+            cfg.iarl.seed = s;
+        }
+        return train_iarl(&cfg, &args);
+    }
     let bar = ProgressBar::new(cfg.agent.train.episodes);
     bar.set_style(
         ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} episodes  {msg}")
@@ -124,6 +134,54 @@ pub fn run(args: TrainArgs) -> Result<()> {
         metrics.collision_rate,
         metrics.timeout_rate,
         out.join("model.safetensors").display()
+    );
+    Ok(())
+}
+
+/// IARL (`cluster.learner.algorithm = "ppo"`): PPO on rollouts of `iarl.ppo.envs` streams,
+/// then the final model evaluated on circle_crossing like every other.
+fn train_iarl(cfg: &Config, args: &TrainArgs) -> Result<()> {
+    anyhow::ensure!(
+        args.single_process,
+        "PPO (`cluster.learner.algorithm = \"ppo\"`) runs with --single-process in this version; \
+         the cluster's rollout mode is not built yet"
+    );
+    let out = &args.out;
+    let config_json = serde_json::json!({ "env": cfg.env, "iarl": cfg.iarl });
+    let summary = socialstar_agent::iarl::train::train(
+        &cfg.iarl,
+        &cfg.env,
+        out,
+        config_json,
+        crate::config::git_commit(),
+        |line| eprintln!("{line}"),
+    )
+    .map_err(|e| anyhow::anyhow!(e))
+    .context("training IARL")?;
+    eprintln!(
+        "trained {} updates, {} env steps, {} episodes in {:.0} s",
+        summary.updates, summary.env_steps, summary.episodes, summary.wall_time_s
+    );
+    let model = out.join("model.safetensors");
+    let mut policy = socialstar_agent::registry::load_iarl(&model)?;
+    let scenario = Scenario::load("circle_crossing")?;
+    let mut env = Env::new(scenario, cfg.env)?;
+    let records = evaluate(&mut env, &mut policy, args.eval_episodes, 0, 0)?;
+    let metrics = Metrics::summarize("circle_crossing", "iarl", 0, &records);
+    let dir = out.join("eval");
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    std::fs::write(dir.join("metrics.json"), serde_json::to_string_pretty(&metrics)? + "\n")?;
+    let mut record = socialstar_agent::iarl::checkpoint::load_record(&model)?;
+    let (net, _) = socialstar_agent::iarl::checkpoint::load(&model, &socialstar_agent::Device::Cpu)?;
+    record.evaluation = serde_json::json!({ "circle_crossing": metrics });
+    socialstar_agent::iarl::checkpoint::save(&model, &net, &record)?;
+    println!(
+        "circle_crossing ({} episodes): success {:.3}, collision {:.3}, timeout {:.3}\nmodel: {}",
+        metrics.episodes,
+        metrics.success_rate,
+        metrics.collision_rate,
+        metrics.timeout_rate,
+        model.display()
     );
     Ok(())
 }

@@ -114,7 +114,12 @@ pub fn record_path(weights: &Path) -> PathBuf {
 
 /// The network's weights as safetensors bytes.
 pub fn to_bytes(net: &Network) -> Result<Vec<u8>, CheckpointError> {
-    let data = net.vars.data().lock().map_err(|_| CheckpointError::Format("poisoned weights lock".into()))?;
+    vars_to_bytes(&net.vars)
+}
+
+/// Every variable of `vars` as safetensors bytes (any network built on a var map).
+pub fn vars_to_bytes(vars: &candle_nn::VarMap) -> Result<Vec<u8>, CheckpointError> {
+    let data = vars.data().lock().map_err(|_| CheckpointError::Format("poisoned weights lock".into()))?;
     let tensors: Vec<(String, candle_core::Tensor)> =
         data.iter().map(|(k, v)| (k.clone(), v.as_tensor().clone())).collect();
     drop(data);
@@ -124,36 +129,41 @@ pub fn to_bytes(net: &Network) -> Result<Vec<u8>, CheckpointError> {
 
 /// Replaces the network's weights with `bytes` after checking every name, shape and value.
 pub fn load_bytes(net: &mut Network, bytes: &[u8]) -> Result<(), CheckpointError> {
+    load_vars_bytes(&net.vars, bytes)
+}
+
+/// Replaces every variable of `vars` with `bytes` after checking every name, shape and value;
+/// nothing changes unless all of them pass. The variables are F32, as every trained network.
+pub fn load_vars_bytes(vars: &candle_nn::VarMap, bytes: &[u8]) -> Result<(), CheckpointError> {
     let loaded = candle_core::safetensors::load_buffer(bytes, &Device::Cpu)
         .map_err(|e| CheckpointError::Format(e.to_string()))?;
-    {
-        let vars = net.vars.data().lock().map_err(|_| CheckpointError::Format("poisoned weights lock".into()))?;
-        for name in loaded.keys() {
-            if !vars.contains_key(name) {
-                return Err(CheckpointError::Unexpected(name.clone()));
-            }
-        }
-        for (name, var) in vars.iter() {
-            let t = loaded.get(name).ok_or_else(|| CheckpointError::Missing(name.clone()))?;
-            if t.dims() != var.dims() {
-                return Err(CheckpointError::Shape {
-                    name: name.clone(),
-                    expected: var.dims().to_vec(),
-                    found: t.dims().to_vec(),
-                });
-            }
-            let t = t.to_dtype(candle_core::DType::F32)?;
-            let all_finite = t.flatten_all()?.to_vec1::<f32>()?.iter().all(|x| x.is_finite());
-            if !all_finite {
-                return Err(CheckpointError::NonFinite(name.clone()));
-            }
+    let data = vars.data().lock().map_err(|_| CheckpointError::Format("poisoned weights lock".into()))?;
+    for name in loaded.keys() {
+        if !data.contains_key(name) {
+            return Err(CheckpointError::Unexpected(name.clone()));
         }
     }
-    let converted: Vec<(String, candle_core::Tensor)> = loaded
-        .into_iter()
-        .map(|(k, t)| Ok((k, t.to_dtype(candle_core::DType::F32)?)))
-        .collect::<Result<_, candle_core::Error>>()?;
-    net.vars.set(converted.iter().map(|(k, t)| (k, t)))?;
+    for (name, var) in data.iter() {
+        let t = loaded.get(name).ok_or_else(|| CheckpointError::Missing(name.clone()))?;
+        if t.dims() != var.dims() {
+            return Err(CheckpointError::Shape {
+                name: name.clone(),
+                expected: var.dims().to_vec(),
+                found: t.dims().to_vec(),
+            });
+        }
+        let t = t.to_dtype(candle_core::DType::F32)?;
+        let all_finite = t.flatten_all()?.to_vec1::<f32>()?.iter().all(|x| x.is_finite());
+        if !all_finite {
+            return Err(CheckpointError::NonFinite(name.clone()));
+        }
+    }
+    for (name, t) in loaded {
+        // Every name and shape was checked above, so each set succeeds.
+        if let Some(var) = data.get(&name) {
+            var.set(&t.to_dtype(candle_core::DType::F32)?)?;
+        }
+    }
     Ok(())
 }
 

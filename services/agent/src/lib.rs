@@ -15,6 +15,7 @@ pub mod checkpoint;
 pub mod dqn;
 pub mod fastnet;
 pub mod features;
+pub mod iarl;
 pub mod lookahead;
 pub mod model;
 pub mod policy;

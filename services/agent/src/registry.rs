@@ -17,7 +17,7 @@ use socialstar_sim::policy::{baseline, Policy, BASELINES};
 use std::path::{Path, PathBuf};
 
 /// Learned policies and whether this version builds them.
-pub const LEARNED: [(&str, bool); 3] = [("social-astar", true), ("sarl-star", true), ("iarl", false)];
+pub const LEARNED: [(&str, bool); 3] = [("social-astar", true), ("sarl-star", true), ("iarl", true)];
 
 /// Why a policy could not be had.
 #[derive(Debug, thiserror::Error)]
@@ -215,5 +215,17 @@ pub fn by_name(
         Some(p) => p.to_path_buf(),
         None => shipped_model(name).ok_or_else(|| PolicyError::NoShippedModel(name.to_string()))?,
     };
+    if name == "iarl" {
+        return Ok(Box::new(load_iarl(&path)?));
+    }
     Ok(Box::new(load_learned(name, &path, env, opts)?))
+}
+
+/// IARL from a checkpoint (its own record and network; [`crate::iarl`]).
+pub fn load_iarl(path: &Path) -> Result<crate::iarl::policy::IarlPolicy, PolicyError> {
+    let shown = path.display().to_string();
+    let (net, _) = crate::iarl::checkpoint::load(path, &Device::Cpu)
+        .map_err(|error| PolicyError::Checkpoint { path: shown.clone(), error })?;
+    crate::iarl::policy::IarlPolicy::new(net)
+        .map_err(|e| PolicyError::Checkpoint { path: shown, error: CheckpointError::Candle(e) })
 }

@@ -494,8 +494,11 @@ mod tests {
             Ok(m) => assert!(runs && m.policy == "sarl-star"),
             Err(e) => assert!(!runs && e.contains("sarl-star"), "{e}"),
         }
-        let e = answer(&cfg, &v, &request("paper_s4", "iarl")).unwrap_err();
-        assert!(e.contains("`iarl`") && e.contains("not built"), "{e}");
+        let runs = registry::shipped_model("iarl").is_some();
+        match answer(&cfg, &v, &request("paper_s4", "iarl")) {
+            Ok(m) => assert!(runs && m.policy == "iarl"),
+            Err(e) => assert!(!runs && e.contains("iarl"), "{e}"),
+        }
         let e = answer(&cfg, &v, &request("paper_s4", "nope")).unwrap_err();
         assert!(e.contains("unknown policy `nope`"), "{e}");
         let e = answer(&cfg, &v, &request("paper_s9", "orca")).unwrap_err();

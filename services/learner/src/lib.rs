@@ -38,6 +38,9 @@ use zenoh::{Session, Wait};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LearnerSettings {
+    /// What it trains: `ddqn` (the default) or `ppo` (IARL, with the `[iarl]` table); the
+    /// workers follow, acting and publishing in the matching mode.
+    pub algorithm: socialstar_agent::iarl::Algorithm,
     /// K: updates between policy-weight broadcasts.
     pub publish_every: u64,
     /// M: updates between checkpoints (0 = only at shutdown).
@@ -80,6 +83,7 @@ impl LearnerSettings {
 impl Default for LearnerSettings {
     fn default() -> Self {
         Self {
+            algorithm: socialstar_agent::iarl::Algorithm::Ddqn,
             publish_every: 10,
             checkpoint_every: 5000,
             keep_every: 10_000,
