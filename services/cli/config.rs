@@ -67,6 +67,7 @@ impl Config {
             env: self.env,
             agent: self.agent.clone(),
             settings: self.cluster.learner.clone(),
+            iarl: self.iarl.clone(),
             git_commit: git_commit(),
         }
     }
@@ -80,6 +81,8 @@ impl Config {
             env: self.env,
             agent: self.agent.clone(),
             settings: self.cluster.worker.clone(),
+            algorithm: self.cluster.learner.algorithm,
+            iarl: self.iarl.clone(),
         }
     }
 

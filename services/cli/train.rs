@@ -138,31 +138,55 @@ pub fn run(args: TrainArgs) -> Result<()> {
     Ok(())
 }
 
-/// IARL (`cluster.learner.algorithm = "ppo"`): PPO on rollouts of `iarl.ppo.envs` streams,
-/// then the final model evaluated on circle_crossing like every other.
+/// IARL (`cluster.learner.algorithm = "ppo"`): PPO through the cluster (workers in rollout
+/// mode, the PPO learner) or in one process, then the final model evaluated on
+/// circle_crossing like every other.
 fn train_iarl(cfg: &Config, args: &TrainArgs) -> Result<()> {
-    anyhow::ensure!(
-        args.single_process,
-        "PPO (`cluster.learner.algorithm = \"ppo\"`) runs with --single-process in this version; \
-         the cluster's rollout mode is not built yet"
-    );
     let out = &args.out;
-    let config_json = serde_json::json!({ "env": cfg.env, "iarl": cfg.iarl });
-    let summary = socialstar_agent::iarl::train::train(
-        &cfg.iarl,
-        &cfg.env,
-        out,
-        config_json,
-        crate::config::git_commit(),
-        |line| eprintln!("{line}"),
-    )
-    .map_err(|e| anyhow::anyhow!(e))
-    .context("training IARL")?;
-    eprintln!(
-        "trained {} updates, {} env steps, {} episodes in {:.0} s",
-        summary.updates, summary.env_steps, summary.episodes, summary.wall_time_s
-    );
     let model = out.join("model.safetensors");
+    let mut episodes = None;
+    if args.single_process {
+        let config_json = serde_json::json!({ "env": cfg.env, "iarl": cfg.iarl });
+        let summary = socialstar_agent::iarl::train::train(
+            &cfg.iarl,
+            &cfg.env,
+            cfg.cluster.learner.checkpoint_every,
+            out,
+            config_json,
+            crate::config::git_commit(),
+            |line| eprintln!("{line}"),
+        )
+        .map_err(|e| anyhow::anyhow!(e))
+        .context("training IARL")?;
+        eprintln!(
+            "trained {} updates, {} env steps, {} episodes in {:.0} s",
+            summary.updates, summary.env_steps, summary.episodes, summary.wall_time_s
+        );
+    } else {
+        let workers = args.workers.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+        anyhow::ensure!((1..=256).contains(&workers), "--workers must be in 1..=256, got {workers}");
+        let started = Instant::now();
+        let mut last = None;
+        let latest = crate::train_cluster::run(cfg, workers, out, &mut |row: &LogRow| {
+            if row.episodes % 50 == 0 && last != Some(row.episodes) {
+                last = Some(row.episodes);
+                eprintln!(
+                    "{:.0} s: {} episodes, {} env steps, {} updates, success {:.2}, return {:.2}",
+                    started.elapsed().as_secs_f64(),
+                    row.episodes,
+                    row.env_steps,
+                    row.updates,
+                    row.success_rate,
+                    row.mean_return
+                );
+            }
+        })?;
+        reward_curve(&out.join("train_log.csv"), &out.join("reward_curve.svg"))?;
+        let (net, _) = socialstar_agent::iarl::checkpoint::load(&latest, &socialstar_agent::Device::Cpu)?;
+        let record = socialstar_agent::iarl::checkpoint::load_record(&latest)?;
+        socialstar_agent::iarl::checkpoint::save(&model, &net, &record)?;
+        episodes = socialstar_report::train_log::read(&out.join("train_log.csv"))?.last().map(|r| r.episodes);
+    }
     let mut policy = socialstar_agent::registry::load_iarl(&model)?;
     let scenario = Scenario::load("circle_crossing")?;
     let mut env = Env::new(scenario, cfg.env)?;
@@ -174,6 +198,7 @@ fn train_iarl(cfg: &Config, args: &TrainArgs) -> Result<()> {
     let mut record = socialstar_agent::iarl::checkpoint::load_record(&model)?;
     let (net, _) = socialstar_agent::iarl::checkpoint::load(&model, &socialstar_agent::Device::Cpu)?;
     record.evaluation = serde_json::json!({ "circle_crossing": metrics });
+    record.episodes = episodes.unwrap_or(record.episodes);
     socialstar_agent::iarl::checkpoint::save(&model, &net, &record)?;
     println!(
         "circle_crossing ({} episodes): success {:.3}, collision {:.3}, timeout {:.3}\nmodel: {}",

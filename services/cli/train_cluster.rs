@@ -2,6 +2,7 @@
 
 use crate::config::Config;
 use anyhow::{Context, Result};
+use socialstar_agent::iarl::Algorithm;
 use socialstar_agent::train::{EpisodeWindow, LogRow};
 use socialstar_proto::{self as proto, keys, EpisodeSummary};
 use socialstar_runtime::{prometheus::Registry, shutdown_channel, Mode, ZenohArgs};
@@ -30,8 +31,8 @@ fn member_zenoh(router: &str) -> ZenohArgs {
     }
 }
 
-/// Runs the cluster until `agent.train.episodes` episodes (or the wall-time limit); returns
-/// the learner's final checkpoint.
+/// Runs the cluster until `agent.train.episodes` episodes (or the wall-time limit; for PPO,
+/// `[iarl]`'s step and time budget); returns the learner's final checkpoint.
 pub fn run(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMut(&LogRow)) -> Result<PathBuf> {
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting tokio")?;
     runtime.block_on(cluster(cfg, workers, out, on_row))
@@ -82,9 +83,14 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     let metrics = crate::router::RouterMetrics::register(&Registry::new())?;
     let router = tokio::spawn(crate::router::run(cfg.router(RUN), router, metrics, router_shutdown));
 
-    let session = socialstar_runtime::open_session(&peer).await?;
-    let metrics = socialstar_replay::ReplayMetrics::register(&Registry::new())?;
-    tasks.spawn(socialstar_replay::run(cfg.replay(RUN, "replay".into()), session, metrics, shutdown.clone()));
+    // PPO (IARL) learns from rollout segments the workers send the learner directly: no replay,
+    // and no evaluator, whose periodic evaluation runs value policies.
+    let ppo = cfg.cluster.learner.algorithm == Algorithm::Ppo;
+    if !ppo {
+        let session = socialstar_runtime::open_session(&peer).await?;
+        let metrics = socialstar_replay::ReplayMetrics::register(&Registry::new())?;
+        tasks.spawn(socialstar_replay::run(cfg.replay(RUN, "replay".into()), session, metrics, shutdown.clone()));
+    }
 
     let learner_metrics = socialstar_learner::LearnerMetrics::register(&Registry::new())?;
     let mut lc = cfg.learner(RUN, "learner".into());
@@ -99,20 +105,28 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     }
 
     // Training evaluates every 120 s into the run folder unless the configuration says otherwise.
-    let mut ec = cfg.evaluator(RUN, "evaluator".into());
-    ec.checkpoint_dir = checkpoint_dir.clone();
-    ec.settings.log_path.get_or_insert_with(|| out.join("eval_log.csv"));
-    if ec.settings.periodic_every_s == 0.0 {
-        ec.settings.periodic_every_s = 120.0;
+    if !ppo {
+        let mut ec = cfg.evaluator(RUN, "evaluator".into());
+        ec.checkpoint_dir = checkpoint_dir.clone();
+        ec.settings.log_path.get_or_insert_with(|| out.join("eval_log.csv"));
+        if ec.settings.periodic_every_s == 0.0 {
+            ec.settings.periodic_every_s = 120.0;
+        }
+        let session = socialstar_runtime::open_session(&peer).await?;
+        let metrics = socialstar_evaluator::EvaluatorMetrics::register(&Registry::new())?;
+        tasks.spawn(socialstar_evaluator::run(ec, session, metrics, shutdown.clone()));
     }
-    let session = socialstar_runtime::open_session(&peer).await?;
-    let metrics = socialstar_evaluator::EvaluatorMetrics::register(&Registry::new())?;
-    tasks.spawn(socialstar_evaluator::run(ec, session, metrics, shutdown.clone()));
 
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let log_path = out.join("train_log.csv");
     let mut log = csv::Writer::from_path(&log_path).with_context(|| format!("cannot write {}", log_path.display()))?;
     let t = &cfg.agent.train;
+    // The budget: PPO's is `[iarl]`'s steps and time; the value learners' `[agent.train]`'s.
+    let (max_episodes, max_wall_time_s, max_env_steps) = if ppo {
+        (u64::MAX, cfg.iarl.max_wall_time_s, cfg.iarl.max_env_steps)
+    } else {
+        (t.episodes, t.max_wall_time_s, t.max_env_steps)
+    };
     let mut logged = 0;
     loop {
         let tick = tokio::time::timeout(Duration::from_millis(500), rx.recv());
@@ -132,7 +146,7 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
                 env_steps: p.env_steps,
                 episodes: p.episodes,
                 updates: learner_metrics.updates.get(),
-                epsilon: t.epsilon.at(p.env_steps),
+                epsilon: if ppo { 0.0 } else { t.epsilon.at(p.env_steps) },
                 loss: learner_metrics.loss.get(),
                 success_rate: p.window.rate(socialstar_sim::env::Outcome::Success),
                 collision_rate: p.window.rate(socialstar_sim::env::Outcome::Collision),
@@ -147,9 +161,9 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
             log.serialize(row)?;
             log.flush()?;
         }
-        let timed_out = t.max_wall_time_s > 0.0 && row.wall_s > t.max_wall_time_s;
-        let budget_spent = t.max_env_steps > 0 && row.env_steps >= t.max_env_steps;
-        if row.episodes >= t.episodes || timed_out || budget_spent {
+        let timed_out = max_wall_time_s > 0.0 && row.wall_s > max_wall_time_s;
+        let budget_spent = max_env_steps > 0 && row.env_steps >= max_env_steps;
+        if row.episodes >= max_episodes || timed_out || budget_spent {
             log.serialize(row)?;
             log.flush()?;
             break;

@@ -109,8 +109,15 @@ async fn main() -> Result<()> {
     let learner_metrics = LearnerMetrics::register(&Registry::new())?;
     let settings =
         LearnerSettings { checkpoint_dir: checkpoints.path().into(), checkpoint_every: 0, ..Default::default() };
-    let lc =
-        LearnerConfig { run: RUN.into(), id: "learner".into(), env, agent: agent.clone(), settings, git_commit: None };
+    let lc = LearnerConfig {
+        run: RUN.into(),
+        id: "learner".into(),
+        env,
+        agent: agent.clone(),
+        settings,
+        iarl: Default::default(),
+        git_commit: None,
+    };
     tasks.spawn(socialstar_learner::run(
         lc,
         socialstar_runtime::open_session(&peer).await?,
@@ -129,6 +136,8 @@ async fn main() -> Result<()> {
             env,
             agent: agent.clone(),
             settings: WorkerSettings { steps_per_update: Some(steps_per_update), ..WorkerSettings::default() },
+            algorithm: Default::default(),
+            iarl: Default::default(),
         };
         tasks.spawn(socialstar_worker::run(wc, socialstar_runtime::open_session(&peer).await?, m, shutdown.clone()));
     }

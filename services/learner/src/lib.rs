@@ -13,6 +13,7 @@
 //! same online, target and average weights, Adam's moments and versions, in a new run epoch
 //! (`Weights::epoch`) that tells receivers to take its weights whatever their version.
 
+mod ppo;
 mod state;
 
 use anyhow::{Context, Result};
@@ -116,6 +117,8 @@ pub struct LearnerConfig {
     pub env: EnvConfig,
     pub agent: AgentConfig,
     pub settings: LearnerSettings,
+    /// IARL's network and PPO, for `algorithm = "ppo"`.
+    pub iarl: socialstar_agent::iarl::train::IarlConfig,
     pub git_commit: Option<String>,
 }
 
@@ -132,6 +135,15 @@ pub struct LearnerMetrics {
     pub batch_wait_seconds: Counter,
     /// Batches whose loss or gradient was not finite: skipped, the weights untouched.
     pub skipped_batches: IntCounter,
+    /// PPO: rollout segments trained on, and those dropped for another policy version.
+    pub segments: IntCounter,
+    pub stale_segments: IntCounter,
+    /// PPO's losses and diagnostics of the latest update.
+    pub ppo_policy_loss: Gauge,
+    pub ppo_value_loss: Gauge,
+    pub ppo_entropy: Gauge,
+    pub ppo_approx_kl: Gauge,
+    pub ppo_clip_fraction: Gauge,
     pub rejected: IntCounterVec,
     /// Beaten by the update thread, also while it waits for batches (its /healthz).
     pub heartbeat: Heartbeat,
@@ -169,9 +181,34 @@ impl LearnerMetrics {
                 "socialstar_learner_skipped_batches_total",
                 "Batches skipped because their loss or gradient was not finite",
             )?,
+            segments: IntCounter::new(
+                "socialstar_learner_segments_total",
+                "PPO rollout segments of the current policy version taken for an update",
+            )?,
+            stale_segments: IntCounter::new(
+                "socialstar_learner_stale_segments_total",
+                "PPO rollout segments dropped because another policy version acted",
+            )?,
+            ppo_policy_loss: Gauge::new("socialstar_learner_ppo_policy_loss", "PPO's clipped surrogate loss")?,
+            ppo_value_loss: Gauge::new("socialstar_learner_ppo_value_loss", "PPO's clipped value loss")?,
+            ppo_entropy: Gauge::new("socialstar_learner_ppo_entropy", "Entropy of PPO's Gaussian policy")?,
+            ppo_approx_kl: Gauge::new(
+                "socialstar_learner_ppo_approx_kl",
+                "Mean log-probability drop of the update's actions (an estimate of the KL divergence)",
+            )?,
+            ppo_clip_fraction: Gauge::new(
+                "socialstar_learner_ppo_clip_fraction",
+                "Share of the update's samples whose probability ratio was clipped",
+            )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
             heartbeat: Heartbeat::register(registry)?,
         };
+        for c in [&m.segments, &m.stale_segments] {
+            registry.register(Box::new(c.clone()))?;
+        }
+        for g in [&m.ppo_policy_loss, &m.ppo_value_loss, &m.ppo_entropy, &m.ppo_approx_kl, &m.ppo_clip_fraction] {
+            registry.register(Box::new(g.clone()))?;
+        }
         registry.register(Box::new(m.updates.clone()))?;
         registry.register(Box::new(m.loss.clone()))?;
         registry.register(Box::new(m.update_seconds.clone()))?;
@@ -194,6 +231,9 @@ pub async fn run(
     keys::check_name("run", &cfg.run)?;
     keys::check_name("id", &cfg.id)?;
     cfg.settings.validate().map_err(|m| anyhow::anyhow!("[cluster.learner]: {m}"))?;
+    if cfg.settings.algorithm == socialstar_agent::iarl::Algorithm::Ppo {
+        return ppo::run(cfg, session, metrics, shutdown).await;
+    }
     cfg.agent.validate().map_err(|m| anyhow::anyhow!("[agent]: {m}"))?;
     let policy_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_policy(&cfg.run)).await?;
     let target_pub = socialstar_runtime::reliable_publisher(&session, keys::weights_target(&cfg.run)).await?;

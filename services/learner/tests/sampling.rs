@@ -71,6 +71,7 @@ async fn train(sampling: Sampling, prioritized: bool) -> anyhow::Result<ReplayMe
             max_updates: UPDATES,
             ..LearnerSettings::default()
         },
+        iarl: Default::default(),
         git_commit: None,
     };
     let learner = tokio::spawn(socialstar_learner::run(

@@ -10,9 +10,13 @@
 //! has regressed on the demonstrations for `demonstration_updates` updates, then acts with the
 //! policy. States are laid out as the configured network reads them (Social A* or SARL*).
 //!
+//! With `cluster.learner.algorithm = "ppo"` it runs in rollout mode instead ([`rollouts`]):
+//! IARL's sampling policy, fixed-length rollout segments for the PPO learner.
+//!
 //! The simulation is synchronous and CPU-bound, so it runs on a blocking thread; the async side
 //! only owns the Zenoh declarations and waits for shutdown.
 
+mod rollouts;
 mod simulate;
 
 use anyhow::{Context, Result};
@@ -22,6 +26,8 @@ use simulate::simulate;
 use socialstar_agent::checkpoint;
 use socialstar_agent::dqn::Network;
 use socialstar_agent::fastnet::FastNet;
+use socialstar_agent::iarl::train::IarlConfig;
+use socialstar_agent::iarl::Algorithm;
 use socialstar_agent::train::AgentConfig;
 use socialstar_proto::{self as proto, keys, Transition, Weights, WeightsKind};
 use socialstar_runtime::{check_range, Heartbeat, ShutdownListener};
@@ -108,6 +114,10 @@ pub struct WorkerConfig {
     pub env: EnvConfig,
     pub agent: AgentConfig,
     pub settings: WorkerSettings,
+    /// `cluster.learner.algorithm`: `ppo` runs the worker in rollout mode ([`rollouts`]).
+    pub algorithm: Algorithm,
+    /// IARL's network, PPO and training worlds, for rollout mode.
+    pub iarl: IarlConfig,
 }
 
 /// The worker's Prometheus metrics (docs/prometheus.md).
@@ -122,6 +132,8 @@ pub struct WorkerMetrics {
     /// Learner's publication to this worker acting with the weights (same-host clocks).
     pub weights_latency_seconds: Histogram,
     pub transitions_published: IntCounter,
+    /// Rollout segments published to the learner (rollout mode).
+    pub segments_published: IntCounter,
     pub rejected: IntCounterVec,
     /// Episodes abandoned because the simulator or a policy panicked (the worker goes on).
     pub sim_panics: IntCounter,
@@ -158,6 +170,10 @@ impl WorkerMetrics {
                 "socialstar_worker_transitions_published_total",
                 "Transitions published to the replay",
             )?,
+            segments_published: IntCounter::new(
+                "socialstar_worker_segments_published_total",
+                "PPO rollout segments published to the learner",
+            )?,
             rejected: socialstar_runtime::rejected_messages(registry)?,
             sim_panics: IntCounter::new(
                 "socialstar_worker_sim_panics_total",
@@ -172,6 +188,7 @@ impl WorkerMetrics {
         registry.register(Box::new(m.decision_seconds.clone()))?;
         registry.register(Box::new(m.weights_latency_seconds.clone()))?;
         registry.register(Box::new(m.transitions_published.clone()))?;
+        registry.register(Box::new(m.segments_published.clone()))?;
         registry.register(Box::new(m.sim_panics.clone()))?;
         Ok(m)
     }
@@ -227,6 +244,9 @@ pub async fn run(
     keys::check_name("run", &cfg.run)?;
     keys::check_name("worker", &cfg.id)?;
     cfg.settings.validate().map_err(|m| anyhow::anyhow!("[cluster.worker]: {m}"))?;
+    if cfg.algorithm == Algorithm::Ppo {
+        return rollouts::run(cfg, session, metrics, shutdown).await;
+    }
     let inbox = Arc::new(Inbox::default());
     let rejected = metrics.rejected.clone();
     let sink = inbox.clone();

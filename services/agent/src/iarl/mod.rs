@@ -26,6 +26,7 @@ pub mod ppo;
 pub mod reward;
 pub mod rollout;
 pub mod train;
+pub mod wire;
 
 #[cfg(test)]
 mod tests;

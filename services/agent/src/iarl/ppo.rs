@@ -184,6 +184,12 @@ impl Ppo {
 
     /// One PPO update on `segments`, which must all be of the same length.
     pub fn update(&mut self, segments: &[Segment]) -> Result<UpdateStats> {
+        self.update_observed(segments, &mut || {})
+    }
+
+    /// [`Self::update`], calling `after_minibatch` after every optimiser step (a long update
+    /// can show it is alive).
+    pub fn update_observed(&mut self, segments: &[Segment], after_minibatch: &mut dyn FnMut()) -> Result<UpdateStats> {
         let Some(first) = segments.first() else { return Ok(UpdateStats::default()) };
         let t = first.len();
         let rnn = self.net.config().rnn;
@@ -239,6 +245,7 @@ impl Ppo {
                 stats.value_loss += l.value.to_scalar::<f32>()? as f64;
                 stats.entropy += l.entropy.to_scalar::<f32>()? as f64;
                 steps += 1;
+                after_minibatch();
             }
         }
         let n = steps.max(1) as f64;

@@ -23,13 +23,16 @@ pub enum Source {
     Fixed(Box<Scenario>),
 }
 
-/// How an episode ended, for the training log.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// How an episode ended, for the training log and the cluster's episode summaries.
+#[derive(Debug, Clone, PartialEq)]
 pub struct EpisodeEnd {
     pub outcome: Outcome,
     /// Undiscounted sum of IARL's rewards.
     pub reward: f64,
+    /// Σ γ^t r_t with PPO's per-step γ.
+    pub discounted: f64,
     pub steps: usize,
+    pub scenario: String,
 }
 
 /// One environment stream.
@@ -41,15 +44,24 @@ pub struct Stream {
     actor: IarlActor,
     reward: IarlReward,
     predict_steps: usize,
+    gamma: f64,
     episode_reward: f64,
+    episode_discounted: f64,
     episode_steps: usize,
     /// Episodes finished since the caller last drained this.
     pub finished: Vec<EpisodeEnd>,
 }
 
 impl Stream {
-    /// A stream seeded by `seed`, on its first episode.
-    pub fn new(source: Source, env_cfg: EnvConfig, net: &IarlNet, seed: u64) -> std::result::Result<Self, String> {
+    /// A stream seeded by `seed`, on its first episode; `gamma` discounts the episode returns
+    /// it reports.
+    pub fn new(
+        source: Source,
+        env_cfg: EnvConfig,
+        net: &IarlNet,
+        gamma: f64,
+        seed: u64,
+    ) -> std::result::Result<Self, String> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let env = Self::episode(&source, env_cfg, &mut rng)?;
         let actor = IarlActor::new(net.config(), env.world().dt, net, &Device::Cpu).map_err(|e| e.to_string())?;
@@ -61,7 +73,9 @@ impl Stream {
             actor,
             reward: IarlReward::default(),
             predict_steps: net.config().predict_steps,
+            gamma,
             episode_reward: 0.0,
+            episode_discounted: 0.0,
             episode_steps: 0,
             finished: Vec::new(),
         };
@@ -117,14 +131,18 @@ impl Stream {
             seg.rewards.push(reward as f32);
             seg.dones.push(done);
             self.episode_reward += reward;
+            self.episode_discounted += self.gamma.powi(self.episode_steps as i32) * reward;
             self.episode_steps += 1;
             if done {
                 self.finished.push(EpisodeEnd {
                     outcome: result.info.outcome,
                     reward: self.episode_reward,
+                    discounted: self.episode_discounted,
                     steps: self.episode_steps,
+                    scenario: self.env.scenario().spec.name.clone(),
                 });
                 self.episode_reward = 0.0;
+                self.episode_discounted = 0.0;
                 self.episode_steps = 0;
                 self.env = Self::episode(&self.source, self.env_cfg, &mut self.rng).map_err(candle_core::Error::Msg)?;
                 self.actor.reset();

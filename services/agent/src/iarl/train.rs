@@ -1,6 +1,6 @@
 //! Single-process IARL training: `ppo.envs` streams each roll out `ppo.steps` steps under the
 //! current policy, PPO updates on the rollout, and so on until the step or time budget is
-//! spent. Writes `train_log.csv` (one row per update: the return and outcomes of the episodes
+//! spent. Writes `ppo_log.csv` (one row per update: the return and outcomes of the episodes
 //! that ended in it, and PPO's losses), checkpoints every `checkpoint_every` updates and the
 //! final model.
 
@@ -28,8 +28,6 @@ pub struct IarlConfig {
     pub max_env_steps: u64,
     /// Stop after this much wall time (s).
     pub max_wall_time_s: f64,
-    /// Write `latest.safetensors` every this many updates.
-    pub checkpoint_every: u64,
     pub seed: u64,
 }
 
@@ -41,7 +39,6 @@ impl Default for IarlConfig {
             procedural: ProceduralConfig::default(),
             max_env_steps: 20_000_000,
             max_wall_time_s: 7200.0,
-            checkpoint_every: 20,
             seed: 0,
         }
     }
@@ -56,8 +53,8 @@ impl IarlConfig {
         if !(self.max_wall_time_s.is_finite() && self.max_wall_time_s > 0.0) {
             return Err(format!("`iarl.max_wall_time_s` must be > 0 (got {})", self.max_wall_time_s));
         }
-        if self.max_env_steps == 0 || self.checkpoint_every == 0 {
-            return Err("`iarl.max_env_steps` and `iarl.checkpoint_every` must be ≥ 1".into());
+        if self.max_env_steps == 0 {
+            return Err("`iarl.max_env_steps` must be ≥ 1".into());
         }
         Ok(())
     }
@@ -113,12 +110,13 @@ fn row(update: u64, steps: u64, wall: f64, episodes: u64, ended: &[EpisodeEnd], 
     }
 }
 
-/// Trains IARL in one process, writing into `out`: `train_log.csv`, `latest.safetensors`
-/// (+ record) every `checkpoint_every` updates, and `model.safetensors` (+ record) at the end.
-/// `config_json` is the whole configuration as given, kept in the records.
+/// Trains IARL in one process, writing into `out`: `ppo_log.csv`, `latest.safetensors`
+/// (+ record) every `checkpoint_every` updates (0: none), and `model.safetensors` (+ record)
+/// at the end. `config_json` is the whole configuration as given, kept in the records.
 pub fn train(
     cfg: &IarlConfig,
     env: &EnvConfig,
+    checkpoint_every: u64,
     out: &Path,
     config_json: serde_json::Value,
     git_commit: Option<String>,
@@ -129,10 +127,13 @@ pub fn train(
     std::fs::create_dir_all(out).map_err(|e| format!("cannot create {}: {e}", out.display()))?;
     let net = IarlNet::new(&cfg.network, &device).map_err(|e| e.to_string())?;
     let mut streams = (0..cfg.ppo.envs)
-        .map(|i| Stream::new(Source::Procedural(cfg.procedural.clone()), *env, &net, cfg.seed * 1000 + i as u64))
+        .map(|i| {
+            let source = Source::Procedural(cfg.procedural.clone());
+            Stream::new(source, *env, &net, cfg.ppo.gamma, cfg.seed * 1000 + i as u64)
+        })
         .collect::<Result<Vec<_>, _>>()?;
     let mut ppo = Ppo::new(net, cfg.ppo.clone(), cfg.seed, &device).map_err(|e| e.to_string())?;
-    let log_path = out.join("train_log.csv");
+    let log_path = out.join("ppo_log.csv");
     let mut log = csv::Writer::from_path(&log_path).map_err(|e| format!("cannot write {}: {e}", log_path.display()))?;
     let started = Instant::now();
     let (mut updates, mut steps, mut episodes) = (0u64, 0u64, 0u64);
@@ -170,7 +171,7 @@ pub fn train(
                 r.mean_return, r.success
             ));
         }
-        if updates % cfg.checkpoint_every == 0 {
+        if checkpoint_every > 0 && updates % checkpoint_every == 0 {
             checkpoint::save(&out.join("latest.safetensors"), &ppo.net, &record(updates, steps, episodes, wall))
                 .map_err(|e| e.to_string())?;
         }
