@@ -88,12 +88,18 @@ impl Config {
 
     /// The evaluator's config.
     pub fn evaluator(&self, run: &str, id: String) -> socialstar_evaluator::EvaluatorConfig {
+        let mut settings = self.cluster.evaluator.clone();
+        // A PPO learner broadcasts IARL's weights.
+        if self.cluster.learner.algorithm == socialstar_agent::iarl::Algorithm::Ppo {
+            settings.trained_policy.get_or_insert_with(|| "iarl".into());
+        }
         socialstar_evaluator::EvaluatorConfig {
             run: run.to_owned(),
             id,
             env: self.env,
             agent: self.agent.clone(),
-            settings: self.cluster.evaluator.clone(),
+            iarl_network: self.iarl.network.clone(),
+            settings,
             checkpoint_dir: self.cluster.learner.checkpoint_dir.clone(),
         }
     }

@@ -83,8 +83,7 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     let metrics = crate::router::RouterMetrics::register(&Registry::new())?;
     let router = tokio::spawn(crate::router::run(cfg.router(RUN), router, metrics, router_shutdown));
 
-    // PPO (IARL) learns from rollout segments the workers send the learner directly: no replay,
-    // and no evaluator, whose periodic evaluation runs value policies.
+    // PPO (IARL) learns from rollout segments the workers send the learner directly: no replay.
     let ppo = cfg.cluster.learner.algorithm == Algorithm::Ppo;
     if !ppo {
         let session = socialstar_runtime::open_session(&peer).await?;
@@ -105,17 +104,15 @@ async fn cluster(cfg: &Config, workers: usize, out: &Path, on_row: &mut dyn FnMu
     }
 
     // Training evaluates every 120 s into the run folder unless the configuration says otherwise.
-    if !ppo {
-        let mut ec = cfg.evaluator(RUN, "evaluator".into());
-        ec.checkpoint_dir = checkpoint_dir.clone();
-        ec.settings.log_path.get_or_insert_with(|| out.join("eval_log.csv"));
-        if ec.settings.periodic_every_s == 0.0 {
-            ec.settings.periodic_every_s = 120.0;
-        }
-        let session = socialstar_runtime::open_session(&peer).await?;
-        let metrics = socialstar_evaluator::EvaluatorMetrics::register(&Registry::new())?;
-        tasks.spawn(socialstar_evaluator::run(ec, session, metrics, shutdown.clone()));
+    let mut ec = cfg.evaluator(RUN, "evaluator".into());
+    ec.checkpoint_dir = checkpoint_dir.clone();
+    ec.settings.log_path.get_or_insert_with(|| out.join("eval_log.csv"));
+    if ec.settings.periodic_every_s == 0.0 {
+        ec.settings.periodic_every_s = 120.0;
     }
+    let session = socialstar_runtime::open_session(&peer).await?;
+    let metrics = socialstar_evaluator::EvaluatorMetrics::register(&Registry::new())?;
+    tasks.spawn(socialstar_evaluator::run(ec, session, metrics, shutdown.clone()));
 
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let log_path = out.join("train_log.csv");

@@ -221,6 +221,18 @@ pub fn by_name(
     Ok(Box::new(load_learned(name, &path, env, opts)?))
 }
 
+/// IARL from weights in memory (safetensors bytes) of the network `network` (a cluster's own
+/// `[iarl.network]`).
+pub fn iarl_from_bytes(
+    bytes: &[u8],
+    network: &crate::iarl::IarlNetConfig,
+) -> Result<crate::iarl::policy::IarlPolicy, PolicyError> {
+    let wrap = |error| PolicyError::Checkpoint { path: "received weights".into(), error };
+    let net = crate::iarl::net::IarlNet::new(network, &Device::Cpu).map_err(|e| wrap(CheckpointError::Candle(e)))?;
+    checkpoint::load_vars_bytes(net.vars(), bytes).map_err(wrap)?;
+    crate::iarl::policy::IarlPolicy::new(net).map_err(|e| wrap(CheckpointError::Candle(e)))
+}
+
 /// IARL from a checkpoint (its own record and network; [`crate::iarl`]).
 pub fn load_iarl(path: &Path) -> Result<crate::iarl::policy::IarlPolicy, PolicyError> {
     let shown = path.display().to_string();

@@ -94,6 +94,8 @@ pub struct EvaluatorConfig {
     pub id: String,
     pub env: EnvConfig,
     pub agent: AgentConfig,
+    /// IARL's network, for `trained_policy = "iarl"` (the weights a PPO learner broadcasts).
+    pub iarl_network: socialstar_agent::iarl::IarlNetConfig,
     pub settings: EvaluatorSettings,
     /// The learner's checkpoint folder: a query's `checkpoint` names a checkpoint in it (or in
     /// its `kept/`), never a path.
@@ -248,10 +250,7 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
             let bytes = bytes.ok_or_else(|| {
                 format!("weights version {v} is not held (the evaluator keeps the last {})", cfg.settings.keep_versions)
             })?;
-            Box::new(
-                registry::from_bytes(&request.policy, &bytes, &cfg.agent.network, &cfg.agent.actions, &cfg.env, opts)
-                    .map_err(|e| e.to_string())?,
-            )
+            from_bytes(cfg, &request.policy, &bytes, opts)?
         }
         (None, Some(name)) => {
             let path = named_checkpoint(&cfg.checkpoint_dir, name)?;
@@ -260,17 +259,9 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
         (None, None) => {
             let newest = versions.lock().ok().and_then(|v| v.newest());
             match newest {
-                Some((_, _, bytes)) if request.policy == trained && registry::is_learned(&request.policy) => Box::new(
-                    registry::from_bytes(
-                        &request.policy,
-                        &bytes,
-                        &cfg.agent.network,
-                        &cfg.agent.actions,
-                        &cfg.env,
-                        opts,
-                    )
-                    .map_err(|e| e.to_string())?,
-                ),
+                Some((_, _, bytes)) if request.policy == trained && registry::is_learned(&request.policy) => {
+                    from_bytes(cfg, &request.policy, &bytes, opts)?
+                }
                 _ => registry::by_name(&request.policy, None, &cfg.env, opts).map_err(|e| e.to_string())?,
             }
         }
@@ -278,6 +269,21 @@ pub fn answer(cfg: &EvaluatorConfig, versions: &Versions, request: &EvalRequest)
     let mut env = Env::new(scenario.clone(), cfg.env).map_err(|e| e.to_string())?;
     let records = evaluate(&mut env, policy.as_mut(), request.episodes, request.seed, 0).map_err(|e| e.to_string())?;
     Ok(Metrics::summarize(&scenario.spec.name, &request.policy, request.seed, &records))
+}
+
+/// The learned policy `name` from broadcast weights: IARL's network for `iarl`, the value
+/// network of `[agent]` for the others.
+fn from_bytes(
+    cfg: &EvaluatorConfig,
+    name: &str,
+    bytes: &[u8],
+    opts: registry::PolicyOptions,
+) -> Result<Box<dyn Policy + Send>, String> {
+    if name == "iarl" {
+        return Ok(Box::new(registry::iarl_from_bytes(bytes, &cfg.iarl_network).map_err(|e| e.to_string())?));
+    }
+    let policy = registry::from_bytes(name, bytes, &cfg.agent.network, &cfg.agent.actions, &cfg.env, opts);
+    Ok(Box::new(policy.map_err(|e| e.to_string())?))
 }
 
 /// Runs the evaluator until `shutdown` fires.
@@ -450,6 +456,7 @@ mod tests {
             id: "evaluator".into(),
             env: EnvConfig::default(),
             agent: AgentConfig::default(),
+            iarl_network: Default::default(),
             settings: EvaluatorSettings::default(),
             checkpoint_dir: PathBuf::from("/nonexistent"),
         }
@@ -525,6 +532,33 @@ mod tests {
         assert!(e.contains("not of `social-astar`"), "{e}");
         let e = answer(&cfg, &v, &versioned("orca")).unwrap_err();
         assert!(e.contains("needs a learned policy"), "{e}");
+    }
+
+    #[test]
+    fn a_ppo_cluster_serves_iarl_from_its_broadcast_weights() {
+        // A small IARL network's weights, as the PPO learner broadcasts them.
+        let net_cfg = socialstar_agent::iarl::IarlNetConfig {
+            self_attention: 16,
+            heads: 2,
+            hidden: 16,
+            rnn: 8,
+            attention: 8,
+            embedding: 8,
+            ..Default::default()
+        };
+        let net = socialstar_agent::iarl::net::IarlNet::new(&net_cfg, &socialstar_agent::Device::Cpu).unwrap();
+        let bytes = Arc::new(socialstar_agent::checkpoint::vars_to_bytes(net.vars()).unwrap());
+        let v: Versions =
+            Arc::new(Mutex::new(Received { online: BTreeMap::from([(3, bytes)]), ..Received::default() }));
+        let mut cfg = config();
+        cfg.iarl_network = net_cfg.clone();
+        cfg.settings.trained_policy = Some("iarl".into());
+        let m = answer(&cfg, &v, &EvalRequest { weights_version: Some(3), ..request("paper_s1", "iarl") }).unwrap();
+        assert_eq!((m.policy.as_str(), m.episodes), ("iarl", 1));
+        // Weights of another IARL network are refused by name, not run.
+        cfg.iarl_network = socialstar_agent::iarl::IarlNetConfig { hidden: 32, ..net_cfg };
+        let e = answer(&cfg, &v, &request("paper_s1", "iarl")).unwrap_err();
+        assert!(e.contains("received weights"), "{e}");
     }
 
     #[test]

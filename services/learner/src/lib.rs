@@ -138,6 +138,8 @@ pub struct LearnerMetrics {
     /// PPO: rollout segments trained on, and those dropped for another policy version.
     pub segments: IntCounter,
     pub stale_segments: IntCounter,
+    /// PPO: time of one update (all its epochs), seconds rather than milliseconds.
+    pub ppo_update_seconds: Histogram,
     /// PPO's losses and diagnostics of the latest update.
     pub ppo_policy_loss: Gauge,
     pub ppo_value_loss: Gauge,
@@ -189,6 +191,10 @@ impl LearnerMetrics {
                 "socialstar_learner_stale_segments_total",
                 "PPO rollout segments dropped because another policy version acted",
             )?,
+            ppo_update_seconds: Histogram::with_opts(
+                HistogramOpts::new("socialstar_learner_ppo_update_seconds", "Time of one PPO update, all its epochs")
+                    .buckets(vec![0.05, 0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0, 80.0]),
+            )?,
             ppo_policy_loss: Gauge::new("socialstar_learner_ppo_policy_loss", "PPO's clipped surrogate loss")?,
             ppo_value_loss: Gauge::new("socialstar_learner_ppo_value_loss", "PPO's clipped value loss")?,
             ppo_entropy: Gauge::new("socialstar_learner_ppo_entropy", "Entropy of PPO's Gaussian policy")?,
@@ -206,6 +212,7 @@ impl LearnerMetrics {
         for c in [&m.segments, &m.stale_segments] {
             registry.register(Box::new(c.clone()))?;
         }
+        registry.register(Box::new(m.ppo_update_seconds.clone()))?;
         for g in [&m.ppo_policy_loss, &m.ppo_value_loss, &m.ppo_entropy, &m.ppo_approx_kl, &m.ppo_clip_fraction] {
             registry.register(Box::new(g.clone()))?;
         }

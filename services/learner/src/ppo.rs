@@ -178,7 +178,7 @@ fn train_loop(
         let t0 = Instant::now();
         // An update takes seconds: beat per minibatch, so /healthz sees it working.
         let stats = ppo.update_observed(&pending, &mut || metrics.heartbeat.beat())?;
-        metrics.update_seconds.observe(t0.elapsed().as_secs_f64());
+        metrics.ppo_update_seconds.observe(t0.elapsed().as_secs_f64());
         env_steps += stats.samples as u64;
         pending.clear();
         updates += 1;
