@@ -37,23 +37,32 @@ pub struct GraphBatch {
 impl GraphBatch {
     /// Stacks `obs` (all built with the same configuration) in order.
     pub fn of(obs: &[&GraphObs], cfg: &IarlNetConfig, device: &Device) -> Result<Self> {
-        let (m, h, e) = (obs.len(), cfg.max_humans, cfg.edge_dim());
+        Self::of_slots(obs, cfg.max_humans, cfg, device)
+    }
+
+    /// As [`Self::of`] with only the first `slots` person slots of each observation. Slots
+    /// past every observation's last readable one change nothing (padding is never a key, and
+    /// the attention's scale is `max_humans`, not the slots given), so a decision need not pay
+    /// for them.
+    pub fn of_slots(obs: &[&GraphObs], slots: usize, cfg: &IarlNetConfig, device: &Device) -> Result<Self> {
+        let (m, h, e) = (obs.len(), slots.min(cfg.max_humans), cfg.edge_dim());
         let mut robot = Vec::with_capacity(m * ROBOT_DIM);
         let mut edges = Vec::with_capacity(m * h * e);
         let mut mask = Vec::with_capacity(m * h);
         for o in obs {
-            if o.robot.len() != ROBOT_DIM || o.edges.len() != h * e || o.mask.len() != h {
+            let full = cfg.max_humans;
+            if o.robot.len() != ROBOT_DIM || o.edges.len() != full * e || o.mask.len() != full {
                 return Err(candle_core::Error::Msg(format!(
-                    "a graph observation of {} / {} / {} values, expected {ROBOT_DIM} / {} / {h}",
+                    "a graph observation of {} / {} / {} values, expected {ROBOT_DIM} / {} / {full}",
                     o.robot.len(),
                     o.edges.len(),
                     o.mask.len(),
-                    h * e
+                    full * e
                 )));
             }
             robot.extend_from_slice(&o.robot);
-            edges.extend_from_slice(&o.edges);
-            mask.extend_from_slice(&o.mask);
+            edges.extend_from_slice(&o.edges[..h * e]);
+            mask.extend_from_slice(&o.mask[..h]);
         }
         Ok(Self {
             robot: Tensor::from_vec(robot, (m, ROBOT_DIM), device)?,

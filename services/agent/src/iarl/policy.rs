@@ -123,7 +123,7 @@ impl IarlActor {
         world: &World,
         rng: Option<&mut dyn rand::RngCore>,
     ) -> Result<Decision> {
-        let batch = GraphBatch::of(&[&self.graph], net.config(), &self.device)?;
+        let batch = self.batch(net)?;
         let start = Tensor::new(&[if self.starting { 1.0f32 } else { 0.0 }], &self.device)?;
         let out = net.step(&batch, &self.hidden, &start)?;
         self.hidden = out.hidden;
@@ -143,10 +143,17 @@ impl IarlActor {
         Ok(Decision { raw, log_prob: lp, value, action })
     }
 
+    /// The last observation as a batch of one, cut after its last readable slot (the same
+    /// outputs as all slots, [`GraphBatch::of_slots`]; most decisions see few people).
+    fn batch(&self, net: &IarlNet) -> Result<GraphBatch> {
+        let readable = self.graph.mask.iter().rposition(|m| *m != 0.0).map_or(1, |i| i + 1);
+        GraphBatch::of_slots(&[&self.graph], readable, net.config(), &self.device)
+    }
+
     /// V of the observation last given to [`Self::observe`], from the current GRU state (a
     /// rollout's bootstrap); the state is left as it was.
     pub fn value(&self, net: &IarlNet) -> Result<f32> {
-        let batch = GraphBatch::of(&[&self.graph], net.config(), &self.device)?;
+        let batch = self.batch(net)?;
         let start = Tensor::new(&[if self.starting { 1.0f32 } else { 0.0 }], &self.device)?;
         net.step(&batch, &self.hidden, &start)?.value.to_vec1::<f32>().map(|v| v[0])
     }

@@ -279,8 +279,10 @@ impl Ppo {
             (0..t).flat_map(|s| chunk.iter().map(move |&i| (i, s))).flat_map(|(i, s)| segments[i].actions[s]).collect();
         let hidden0: Vec<f32> = chunk.iter().flat_map(|&i| segments[i].hidden0.iter().copied()).collect();
         let rnn = self.net.config().rnn;
+        // Slots past every observation's last readable one change nothing: leave them out.
+        let slots = obs.iter().filter_map(|o| o.mask.iter().rposition(|m| *m != 0.0)).max().map_or(1, |i| i + 1);
         Ok(Minibatch {
-            batch: GraphBatch::of(&obs, self.net.config(), d)?,
+            batch: GraphBatch::of_slots(&obs, slots, self.net.config(), d)?,
             hidden0: Tensor::from_vec(hidden0, (n, rnn), d)?,
             starts: Tensor::from_vec(at(&|g, _, s| g.starts[s]), (t, n), d)?,
             actions: Tensor::from_vec(actions, (t * n, ACTION_DIM), d)?,

@@ -122,6 +122,17 @@ fn what_padding_holds_changes_nothing() {
             assert!((a - b).abs() < 1e-5, "padding {pad} changed an output: {a} vs {b}");
         }
     }
+    // Cutting the padded slots off changes nothing either: decisions pay only for real people.
+    let g = graph(&cfg, 2, 0.0, 15.0);
+    let cut = GraphBatch::of_slots(&[&g], 2, &cfg, &Device::Cpu).unwrap();
+    assert_eq!(cut.edges.dims(), &[1, 2, cfg.edge_dim()]);
+    let o = net.step(&cut, &hidden, &starts).unwrap();
+    let mut short = o.value.to_vec1::<f32>().unwrap();
+    short.extend(o.mean.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+    short.extend(o.hidden.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+    for (a, b) in base.iter().zip(&short) {
+        assert!((a - b).abs() < 1e-5, "cutting the padding changed an output: {a} vs {b}");
+    }
     // A real person does change it (the test can fail).
     let more = out(&graph(&cfg, 3, 0.0, 15.0));
     assert!(base.iter().zip(&more).any(|(a, b)| (a - b).abs() > 1e-5));
