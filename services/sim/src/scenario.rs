@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// The scenario files shipped in `configs/scenarios/`, built in so their names work anywhere.
-pub const SHIPPED: [(&str, &str); 7] = [
+pub const SHIPPED: [(&str, &str); 8] = [
     ("circle_crossing", include_str!("../../../configs/scenarios/circle_crossing.toml")),
     ("crowdnav_circle", include_str!("../../../configs/scenarios/crowdnav_circle.toml")),
     ("square_crossing", include_str!("../../../configs/scenarios/square_crossing.toml")),
@@ -20,6 +20,7 @@ pub const SHIPPED: [(&str, &str); 7] = [
     ("paper_s2", include_str!("../../../configs/scenarios/paper_s2.toml")),
     ("paper_s3", include_str!("../../../configs/scenarios/paper_s3.toml")),
     ("paper_s4", include_str!("../../../configs/scenarios/paper_s4.toml")),
+    ("iarl_reference", include_str!("../../../configs/scenarios/iarl_reference.toml")),
 ];
 
 /// What went wrong reading a scenario. Every variant names its source (a file or a name).

@@ -200,11 +200,14 @@ impl<'a> Writer<'a> {
             tp.push([e.label.clone(), format!("`{}`", e.name), status, model]);
         }
         md.push_str(&tp.markdown());
+        let iarl_runs = spec.policies.iter().any(|e| e.name == "iarl" && e.is_available());
         let _ = writeln!(
             md,
             "\n`orca` and `sfm` drive the robot with a crowd model toward the A* local goal; `astar-follow` follows \
-             the A* path with no social awareness. IARL's columns in Tables 4–5 show the paper's figures only.\n"
+             the A* path with no social awareness.{}\n",
+            if iarl_runs { "" } else { " IARL's columns in Tables 4–5 show the paper's figures only." }
         );
+        md.push_str(&super::baselines::section(spec, runs));
         let _ = writeln!(md, "## Does Social A* beat SARL* on scenario 4 (the wall)?\n\n{verdict}\n");
         let _ = writeln!(md, "## {}\n\n{mdq}", tq.title);
         let _ = writeln!(

@@ -26,6 +26,7 @@
 //! and `index` writes every file and `index.md`; `format` prints every number, in one place so
 //! that the markdown, the CSV and the suite agree.
 
+mod baselines;
 mod figures;
 mod format;
 mod index;
@@ -55,6 +56,16 @@ pub const CIRCLE: &str = "circle_crossing";
 pub const DEFAULT_CIRCLE_EPISODES: usize = 500;
 /// The most circle_crossing episodes a report runs.
 pub const MAX_CIRCLE_EPISODES: usize = 100_000;
+/// Each learned baseline's own published setting, run beside circle_crossing so the report can
+/// show it next to the published figures: SARL on CrowdNav's circle, IARL on its reference's.
+pub const REFERENCE_SETTINGS: [(&str, &str); 2] = [("sarl-star", "crowdnav_circle"), ("iarl", "iarl_reference")];
+/// Episodes on a reference setting: as many as on circle_crossing, at most this many (IARL's
+/// setting has 20 people and 50 s episodes).
+pub const MAX_REFERENCE_EPISODES: usize = 100;
+/// Where the scenarios of [`REFERENCE_SETTINGS`] sit among the report's scenarios (after the
+/// paper's four and circle_crossing).
+pub(crate) const FIRST_REFERENCE: usize = PAPER_SCENARIOS.len() + 1;
+
 /// The bar on circle_crossing: success at least this…
 pub const CIRCLE_MIN_SUCCESS: f64 = 0.95;
 /// …and collisions at most this.
@@ -150,7 +161,8 @@ pub fn write_report(spec: &ReportSpec) -> Result<ReportOutcome, ReportError> {
         return Err(ReportError::Invalid("no policy to report on".into()));
     }
     let mut scenarios = Vec::new();
-    for name in PAPER_SCENARIOS.iter().chain(std::iter::once(&CIRCLE)) {
+    let references = REFERENCE_SETTINGS.iter().map(|(_, s)| s);
+    for name in PAPER_SCENARIOS.iter().chain(std::iter::once(&CIRCLE)).chain(references) {
         scenarios.push(
             Scenario::load(name)
                 .map_err(|e| ReportError::Scenario { scenario: name.to_string(), message: e.to_string() })?,

@@ -8,7 +8,7 @@ use socialstar_sim::env::Env;
 use socialstar_sim::eval::EpisodeRecord;
 use socialstar_sim::scenario::Scenario;
 
-use super::{PolicyStatus, ReportSpec, PAPER_SCENARIOS};
+use super::{PolicyStatus, ReportSpec, FIRST_REFERENCE, MAX_REFERENCE_EPISODES, PAPER_SCENARIOS, REFERENCE_SETTINGS};
 use crate::error::ReportError;
 use crate::jobs::PolicyCache;
 use crate::paper::TRIALS;
@@ -55,6 +55,14 @@ pub(super) fn run_all(spec: &ReportSpec, scenarios: Vec<Scenario>) -> Result<(Ru
         for i in 0..spec.circle_episodes {
             let seed = spec.seed.wrapping_add(i as u64);
             jobs.push(Job { policy: p, scenario: PAPER_SCENARIOS.len(), seed, record: i == 0 });
+        }
+        for (k, (name, _)) in REFERENCE_SETTINGS.iter().enumerate() {
+            if spec.policies[p].name == *name {
+                for i in 0..spec.circle_episodes.min(MAX_REFERENCE_EPISODES) {
+                    let seed = spec.seed.wrapping_add(i as u64);
+                    jobs.push(Job { policy: p, scenario: FIRST_REFERENCE + k, seed, record: false });
+                }
+            }
         }
     }
     let records = run_jobs(spec, &scenarios, &jobs)?;
