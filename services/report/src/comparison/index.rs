@@ -209,6 +209,21 @@ impl<'a> Writer<'a> {
         );
         md.push_str(&super::baselines::section(spec, runs));
         let _ = writeln!(md, "## Does Social A* beat SARL* on scenario 4 (the wall)?\n\n{verdict}\n");
+        let families: Vec<(String, Vec<Option<socialstar_sim::eval::Metrics>>)> =
+            suite.as_ref().map(|s| s.results.iter().map(|(f, m)| (f.name(), m.clone())).collect()).unwrap_or_default();
+        if let Some(tv) = super::verdicts::versus_table(spec, runs, &families) {
+            let mdv = self.write_table("versus", &tv)?;
+            let _ = writeln!(
+                md,
+                "## Does Social A* beat SARL* and IARL?\n\nThe paper's claim: Social A* \"surpasses SARL* and IARL\" \
+                 and handles static obstacles better. Its own tables are more mixed: on scenario 3 (Table 4) \
+                 \"IARL shows marginally better performance in terms of navigation time and path length in several \
+                 trials\", and on scenario 4 (Table 5) Social A* is the quickest in every trial. Ours, in the \
+                 paper's order (success first, then the mean time of the successful episodes), on paper_s3, \
+                 paper_s4 and every family of the suite; where a cell says no, ours disagrees with the paper's \
+                 claim:\n\n{mdv}\n([versus.md](versus.md), [versus.csv](versus.csv))\n"
+            );
+        }
         let _ = writeln!(md, "## {}\n\n{mdq}", tq.title);
         let _ = writeln!(
             md,

@@ -215,3 +215,94 @@ pub(super) fn verdict(spec: &ReportSpec, runs: &Runs) -> String {
     };
     format!("{answer} Ours: {time_text}; {success_text}. {paper_claim}")
 }
+
+/// (success rate, mean time over successes) of one policy on one row.
+type Standing = (f64, Option<f64>);
+
+/// Whether `a` beats `b` in the paper's order: success first, then time.
+fn beats(a: Standing, b: Standing) -> &'static str {
+    const TIE: f64 = 1e-9;
+    if a.0 > b.0 + TIE {
+        return "**yes**";
+    }
+    if a.0 + TIE < b.0 {
+        return "no";
+    }
+    match (a.1, b.1) {
+        (Some(x), Some(y)) if x < y => "**yes** (same success, quicker)",
+        (Some(x), Some(y)) if x > y => "no (same success, slower)",
+        (None, None) => "tie (neither succeeds)",
+        _ => "tie",
+    }
+}
+
+fn standing(s: Standing) -> String {
+    format!("{} / {}", rate(s.0), time_or_no_success(s.1))
+}
+
+/// "Does Social A* beat SARL* and IARL?": on paper_s3 and paper_s4 (the paper's Tables 4–5)
+/// and on every family of the suite, each cell the answer and the two policies' success rate /
+/// mean time. `suite` is each family's metrics per policy in `spec.policies` order. Empty when
+/// Social A* or both baselines did not run.
+pub(super) fn versus_table(spec: &ReportSpec, runs: &Runs, suite: &[(String, Vec<Option<Metrics>>)]) -> Option<Table> {
+    let sa = social_astar(spec)?;
+    let rivals: Vec<(usize, &str)> = ["sarl-star", "iarl"]
+        .iter()
+        .filter_map(|n| spec.policies.iter().position(|e| e.name == *n && e.is_available()).map(|p| (p, *n)))
+        .collect();
+    if rivals.is_empty() {
+        return None;
+    }
+    let mut header = vec!["Where".to_string(), "Social A*: success / time".to_string()];
+    for (p, _) in &rivals {
+        let label = &spec.policies[*p].label;
+        header.push(format!("{label}: success / time"));
+        header.push(format!("Social A* beats {label}?"));
+    }
+    let mut t = Table::new("Does Social A* beat SARL* and IARL?", header);
+    let from_runs = |p: usize, s: usize| -> Option<Standing> {
+        let recs = runs.get(p, s)?;
+        Some((successes(recs) as f64 / recs.len().max(1) as f64, mean_time(recs)))
+    };
+    let mut rows: Vec<(String, Option<Standing>, Vec<Option<Standing>>)> = Vec::new();
+    for s in [2usize, 3] {
+        rows.push((
+            format!("`{}` ({} trials)", PAPER_SCENARIOS[s], TRIALS),
+            from_runs(sa, s),
+            rivals.iter().map(|(p, _)| from_runs(*p, s)).collect(),
+        ));
+    }
+    for (family, metrics) in suite {
+        let of = |p: usize| metrics.get(p).cloned().flatten().map(|m| (m.success_rate, m.nav_time_s.map(|t| t.mean)));
+        rows.push((format!("family `{family}`"), of(sa), rivals.iter().map(|(p, _)| of(*p)).collect()));
+    }
+    for (label, ours, theirs) in rows {
+        let Some(ours) = ours else { continue };
+        let mut row = vec![label, standing(ours)];
+        for other in theirs {
+            match other {
+                Some(o) => {
+                    row.push(standing(o));
+                    row.push(beats(ours, o).to_string());
+                }
+                None => row.extend(["—".to_string(), "—".to_string()]),
+            }
+        }
+        t.push(row);
+    }
+    Some(t)
+}
+
+#[cfg(test)]
+mod versus_tests {
+    use super::beats;
+
+    #[test]
+    fn success_comes_before_time() {
+        assert_eq!(beats((1.0, Some(30.0)), (0.9, Some(10.0))), "**yes**", "more successes win however slow");
+        assert_eq!(beats((0.8, Some(10.0)), (0.9, Some(30.0))), "no");
+        assert_eq!(beats((0.9, Some(12.0)), (0.9, Some(13.0))), "**yes** (same success, quicker)");
+        assert_eq!(beats((0.9, Some(14.0)), (0.9, Some(13.0))), "no (same success, slower)");
+        assert_eq!(beats((0.0, None), (0.0, None)), "tie (neither succeeds)");
+    }
+}
