@@ -16,6 +16,10 @@ pub struct Frame {
     pub local_goal: Vec2,
     /// True pedestrian positions, in the crowd's order.
     pub humans: Vec<Vec2>,
+    /// The same pedestrians as the policy observed them at this decision (with the scenario's
+    /// observation noise), in the crowd's order: kept so that a figure can set what the policy
+    /// saw beside the truth (the paper's Fig. 5).
+    pub observed_humans: Vec<Vec2>,
     /// Edge-to-edge distance to each pedestrian.
     pub distances: Vec<f64>,
 }
@@ -129,6 +133,7 @@ pub fn run_episode(env: &mut Env, policy: &mut dyn Policy, seed: u64, record: bo
                 heading: r.heading,
                 local_goal: env.observation().local_goal,
                 humans: env.humans().iter().map(|h| h.agent.pos).collect(),
+                observed_humans: env.observation().humans.iter().map(|h| h.pos).collect(),
                 distances: env
                     .humans()
                     .iter()
