@@ -14,6 +14,12 @@
 //!   series.
 //! * [`start_sweep_svg`] — the start-position sweep as a heat map: success from each start cell
 //!   (red → yellow → green) over the map with the goal and the pedestrians' starts.
+//! * [`local_goals_svg`] — Fig. 1: the A* path with d_g and the local goal g^l at points along
+//!   it, from [`method::local_goal_plan`].
+//! * [`reward_maps_svg`] — Fig. 2: the reward of a one-step move around the robot per FOV and
+//!   local-goal direction, from [`method::reward_maps`].
+//! * [`observed_pedestrians_svg`] — Fig. 5's noise: each pedestrian's true path beside the
+//!   positions the policy observed.
 //!
 //! Every function creates the parent directories of its output and reports failures as a
 //! [`ReportError`] naming the file. Empty inputs (no frame, no pedestrian, no obstacle, no
@@ -27,6 +33,7 @@
 //!   simulator's `Policy` trait, not the learning code.
 //! * [`sweep`] — success over a grid of robot starts in paper_s1 (the paper's "varied between
 //!   71% and 96%"), every policy on the same jittered crowds, independent of the thread count.
+//! * [`method`] — the data of Figs. 1 and 2, computed with the simulator's planner and reward.
 //! * [`paper`] — the paper's published figures (Tables 2–5), transcribed.
 //! * [`table`] — a table as markdown and CSV.
 //! * [`train_log`] — reading `train_log.csv` for the reward curve.
@@ -40,6 +47,7 @@ pub mod figures;
 mod files;
 mod geom;
 mod jobs;
+pub mod method;
 pub mod paper;
 mod style;
 pub mod suite;
@@ -48,4 +56,7 @@ pub mod table;
 pub mod train_log;
 
 pub use error::ReportError;
-pub use figures::{curve_svg, distances_svg, start_sweep_svg, trajectories_svg, DISCOMFORT_DISTANCE};
+pub use figures::{
+    curve_svg, distances_svg, local_goals_svg, observed_pedestrians_svg, reward_maps_svg, start_sweep_svg,
+    trajectories_svg, DISCOMFORT_DISTANCE,
+};

@@ -80,6 +80,12 @@ pub(crate) fn success_color(rate: f64) -> RGBColor {
     ramp(&[(0.0, (215.0, 48.0, 39.0)), (0.5, (252.0, 211.0, 77.0)), (1.0, (26.0, 152.0, 80.0))], rate)
 }
 
+/// The reward ramp of Fig. 2: blue for a punishment (0), near-white at 0 (½), yellow for a
+/// reward (1), as the paper's yellow reward zones.
+pub(crate) fn reward_color(t: f64) -> RGBColor {
+    ramp(&[(0.0, (49.0, 104.0, 174.0)), (0.5, (246.0, 246.0, 240.0)), (1.0, (240.0, 190.0, 20.0))], t)
+}
+
 /// Text that reads on `fill`: white on dark colours, ink on light ones.
 pub(crate) fn ink_on(fill: &RGBColor) -> RGBColor {
     let luma = 0.299 * fill.0 as f64 + 0.587 * fill.1 as f64 + 0.114 * fill.2 as f64;
@@ -119,6 +125,16 @@ pub(crate) fn draw_star(area: &Area, c: (i32, i32), r: f64) -> Drawn {
     Ok(())
 }
 
+/// A local goal's star: small, in `color`, with a dark edge (pixel coordinates).
+pub(crate) fn draw_small_star(area: &Area, c: (i32, i32), color: RGBColor) -> Drawn {
+    let pts = star(c.0, c.1, 7.0);
+    area.draw(&Polygon::new(pts.clone(), color.filled()))?;
+    let mut closed = pts;
+    closed.push(closed[0]);
+    area.draw(&PathElement::new(closed, INK.stroke_width(1)))?;
+    Ok(())
+}
+
 /// Draws the start marker, a dark square with a white core (pixel coordinates).
 pub(crate) fn draw_start(area: &Area, (x, y): (i32, i32)) -> Drawn {
     area.draw(&Rectangle::new([(x - 6, y - 6), (x + 6, y + 6)], INK.filled()))?;
@@ -151,6 +167,8 @@ pub(crate) enum Swatch {
     Ramp,
     Start,
     Goal,
+    /// A small star of the colour (a local goal).
+    Star(RGBColor),
     /// A sample time label.
     Label,
     /// No swatch: a heading or a note.
@@ -301,6 +319,7 @@ fn draw_swatch(area: &Area, s: &Swatch, (x, y): (i32, i32)) -> Drawn {
         Swatch::Label => draw_label(area, "4s", (xm, y), NOTE_SIZE, &INK, HPos::Center, VPos::Center)?,
         Swatch::Start => draw_start(area, (xm, y))?,
         Swatch::Goal => draw_star(area, (xm, y), 9.0)?,
+        Swatch::Star(c) => draw_small_star(area, (xm, y), *c)?,
         Swatch::None => {}
     }
     Ok(())

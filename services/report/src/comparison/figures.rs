@@ -1,8 +1,10 @@
 //! The report's figures: per paper scenario the trajectories of every policy and of each
-//! policy's trials and the distances over time, circle_crossing's trajectories, the start sweep's
+//! policy's trials and the distances over time (on paper_s1 also the pedestrians as observed,
+//! Fig. 5's noise), circle_crossing's trajectories, the method's Figs. 1 and 2, the start sweep's
 //! heat maps (with its table), and each learned policy's reward curve; each with the caption
 //! index.md gives it and whether index.md shows it or links it.
 
+use socialstar_sim::env::{RewardConfig, RewardVariant};
 use socialstar_sim::eval::Trajectory;
 
 use super::format::{paper_column, run_label, slug};
@@ -12,7 +14,13 @@ use super::{available, ModelInfo, PolicyEntry, PolicyStatus, ReportSpec, PAPER_S
 use crate::error::ReportError;
 use crate::paper;
 use crate::table::{escape_stars, Table};
-use crate::{curve_svg, distances_svg, train_log, trajectories_svg};
+use crate::{curve_svg, distances_svg, method, train_log, trajectories_svg};
+
+/// The scenario of Fig. 1: paper_s4, whose wall bends the A* path (paper_s1's is a straight
+/// line, on which the local goal would only ever be the lookahead ahead).
+const FIG1_SCENARIO: usize = 3;
+/// Metres along the A* path between the points of Fig. 1.
+const FIG1_SPACING: f64 = 2.0;
 
 /// The policies that run, with their index.
 fn available_entries(spec: &ReportSpec) -> Vec<(usize, &PolicyEntry)> {
@@ -82,6 +90,9 @@ impl Writer<'_> {
             distances_svg(&self.figure_path(&file), &caption, &[(run_label(&e.label, r), t)])?;
             figs.push(Fig { file, caption, embed: dist_fig.is_some() && papers(e) });
         }
+        if traj_fig == Some(5) {
+            figs.extend(self.observed_figure(s)?);
+        }
         let file = format!("figures/{name}-nearest-distance.svg");
         let caption = format!("{name}: distance to the nearest pedestrian over time, every policy, trial 1");
         distances_svg(&self.figure_path(&file), &caption, &first)?;
@@ -150,6 +161,65 @@ impl Writer<'_> {
         self.write("start_sweep.md", &escape_stars(&format!("# {}\n\n{}", summary.title, summary.markdown())))?;
         self.write("start_sweep.csv", &cells_csv.csv()?)?;
         Ok(Some((summary, figs)))
+    }
+
+    /// Fig. 5's noise on scenario `s`: the pedestrians of trial 1 as the policy observed them,
+    /// beside their true paths; Social A*'s episode as in the paper, else the first policy's.
+    fn observed_figure(&mut self, s: usize) -> Result<Option<Fig>, ReportError> {
+        let runs = self.runs;
+        let sc = &runs.scenarios[s];
+        let name = &sc.spec.name;
+        let available = available_entries(self.spec);
+        let chosen = available.iter().find(|(_, e)| e.name == "social-astar").or(available.first());
+        let Some(&(p, e)) = chosen else { return Ok(None) };
+        let Some(r) = runs.get(p, s).and_then(|r| r.first()) else { return Ok(None) };
+        let Some(t) = r.trajectory.as_ref() else { return Ok(None) };
+        let noise = sc.spec.crowd.observation_noise;
+        let file = format!("figures/fig5-{name}-observed-pedestrians-{}.svg", slug(&e.name));
+        let caption = format!(
+            "Fig. 5 — {name}: the pedestrians as {} observed them (dots, σ = {noise} m noise) beside their true \
+             paths (lines), trial 1 (seed {}): the noise the paper's Fig. 5 shows as scattered pedestrian paths",
+            e.label, r.seed
+        );
+        let title = format!("Fig. 5 — {name}: pedestrians as {} observed them, trial 1 (seed {})", e.label, r.seed);
+        crate::observed_pedestrians_svg(&self.figure_path(&file), &title, sc, &run_label(&e.label, r), t, noise)?;
+        Ok(Some(Fig { file, caption, embed: true }))
+    }
+
+    /// Figs. 1 and 2, which illustrate the method rather than measure it: the local goals along
+    /// paper_s4's A* path, and the reward around paper_s1's robot for two FOVs and four
+    /// local-goal directions.
+    pub(super) fn method_figures(&mut self) -> Result<Vec<Fig>, ReportError> {
+        let spec = self.spec;
+        let runs = self.runs;
+        let sc = &runs.scenarios[FIG1_SCENARIO];
+        let name = &sc.spec.name;
+        let plan = method::local_goal_plan(sc, &spec.env, FIG1_SPACING)?;
+        let file = format!("figures/fig1-{name}-local-goals.svg");
+        let caption = format!(
+            "Fig. 1 — {name}: the A* path (dashed) and, every {FIG1_SPACING} m along it, d_g and the local goal g^l \
+             (red star) the simulator gives the robot there: the paper's Fig. 1, the local goal on the A* path"
+        );
+        let title = format!("Fig. 1 — {name}: the local goal g^l along the A* path");
+        crate::local_goals_svg(&self.figure_path(&file), &title, sc, &plan)?;
+        let mut figs = vec![Fig { file, caption, embed: true }];
+
+        // Eq. 9 even when the run's reward is another variant: Fig. 2 is the paper's reward.
+        let reward =
+            if spec.env.reward.variant == RewardVariant::Paper { spec.env.reward } else { RewardConfig::default() };
+        let robot_scenario = &runs.scenarios[0];
+        let maps = method::reward_maps(robot_scenario, &spec.env, reward);
+        let file = "figures/fig2-reward-distribution.svg".to_string();
+        let caption = format!(
+            "Fig. 2 — the reward of Eq. 9 (α (FOV − |θ_g^l|) T Δt v*) of a one-step move in each direction and at \
+             each speed around {}'s robot, for FOV π/6 (a) and π/3 (b) and the local goal at −2, −1, 1 and 2 rad: \
+             the paper's Figs. 2a and 2b",
+            robot_scenario.spec.name
+        );
+        let title = "Fig. 2 — the reward around the robot, by FOV and local-goal direction";
+        crate::reward_maps_svg(&self.figure_path(&file), title, &maps)?;
+        figs.push(Fig { file, caption, embed: true });
+        Ok(figs)
     }
 
     pub(super) fn circle_figure(&mut self) -> Result<Fig, ReportError> {

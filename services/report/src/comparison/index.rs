@@ -158,6 +158,7 @@ impl<'a> Writer<'a> {
             scenario_figs.push(self.scenario_figures(s)?);
         }
         let circle_fig = self.circle_figure()?;
+        let method_figs = self.method_figures()?;
         let sweep = self.start_sweep()?;
         let (curves, curve_notes) = self.reward_curves()?;
 
@@ -232,6 +233,12 @@ impl<'a> Writer<'a> {
              marks and the local goal (×) there; the A* plan at the start dashed; pedestrians light → dark with \
              time; obstacles grey.\n"
         );
+        let _ = writeln!(
+            md,
+            "## The method: the local goal and the reward (Figs. 1 and 2)\n\nThe local goal g^l the robot steers by \
+             and the reward it learned from, computed by the simulator's own planner and reward function.\n"
+        );
+        write_figures(&mut md, &method_figs);
         let tables = [(&t2, md2), (&t3, md3), (&t4, md4), (&t5, md5)];
         for (s, ((t, tmd), figs)) in tables.into_iter().zip(&scenario_figs).enumerate() {
             let stem = format!("table{}", s + 2);

@@ -10,8 +10,10 @@
 //! * the circle_crossing summary (`circle_crossing.md`, `.csv`), every episode
 //!   (`episodes.csv`) and metrics.json per policy and scenario (`metrics/<scenario>/<policy>.json`,
 //!   the same bytes `socialstar eval` writes for the same seeds);
-//! * the figures (`figures/*.svg`): trajectories (Figs. 5, 7, 9, 11), distances over time
-//!   (Figs. 6, 8) and each model's training reward curve (Fig. 4) from its train_log.csv;
+//! * the figures (`figures/*.svg`): the local goals along the A* path (Fig. 1), the reward
+//!   around the robot (Fig. 2), trajectories (Figs. 5, 7, 9, 11), the pedestrians as observed
+//!   beside their true paths (Fig. 5's noise), distances over time (Figs. 6, 8) and each model's
+//!   training reward curve (Fig. 4) from its train_log.csv;
 //! * `index.md`, which reads top to bottom: the policies, the verdict on scenario 4, the
 //!   quality bar, then each table with its figures.
 //!

@@ -89,6 +89,16 @@ fn report_has_the_papers_layout_and_does_not_depend_on_threads() {
     assert!(!index.contains(&dir.path().display().to_string()), "the output folder leaks into index.md");
     // A standalone document: no tracker's issue numbers, no spec section numbers.
     assert!(!index.contains("issue") && !index.contains("SPEC"), "{index}");
+    // The method's figures and Fig. 5's noise are shown with their captions; Social A* does not
+    // run here, so Fig. 5 is the first policy's (ORCA) episode.
+    assert!(index.contains("## The method: the local goal and the reward (Figs. 1 and 2)"), "{index}");
+    for (fig, caption) in [
+        ("figures/fig1-paper_s4-local-goals.svg", "Fig. 1 — paper_s4: the A\\* path (dashed)"),
+        ("figures/fig2-reward-distribution.svg", "Fig. 2 — the reward of Eq. 9"),
+        ("figures/fig5-paper_s1-observed-pedestrians-orca.svg", "Fig. 5 — paper_s1: the pedestrians as ORCA observed"),
+    ] {
+        assert!(index.contains(&format!("]({fig})\n\n{caption}")), "{fig} is not shown with {caption:?}");
+    }
     for f in &one.files {
         let rel = f.display().to_string();
         if rel.starts_with("figures/") {

@@ -10,7 +10,7 @@ use crate::error::ReportError;
 use crate::geom::{nice_step, tick_count};
 use crate::style::*;
 
-const TITLE_H: u32 = 44;
+pub(super) const TITLE_H: u32 = 44;
 const MARGIN: u32 = 8;
 const MARGIN_RIGHT: u32 = 18;
 const X_LABEL_AREA: u32 = 52;

@@ -10,6 +10,7 @@ use socialstar_sim::scenario::Scenario;
 use super::axes::tick_label;
 use super::trajectory::{mark_indices, mark_interval};
 use super::*;
+use crate::method::{local_goal_plan, reward_maps, FIG2_FOVS, FIG2_GOAL_ANGLES, REWARD_RINGS, REWARD_SECTORS};
 use crate::sweep::SweepCell;
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -44,6 +45,7 @@ fn without_pedestrians(t: &Trajectory) -> Trajectory {
     t.human_radii.clear();
     for f in &mut t.frames {
         f.humans.clear();
+        f.observed_humans.clear();
         f.distances.clear();
     }
     t
@@ -219,4 +221,98 @@ fn time_marks_cover_the_episode() {
     assert_eq!(tick_label(2.5, 0.5), "2.5");
     assert_eq!(tick_label(0.30000000000000004, 0.1), "0.3");
     assert_eq!(tick_label(150.0, 50.0), "150");
+}
+
+#[test]
+fn local_goal_figure_labels_every_point_of_the_path() {
+    let sc = scenario();
+    let plan = local_goal_plan(&sc, &Default::default(), 2.0).unwrap();
+    let dir = temp_dir("fig1");
+    let p = dir.join("fig1.svg");
+    local_goals_svg(&p, "Fig. 1 — paper_s4", &sc, &plan).unwrap();
+    let s = read_svg(&p);
+    for needle in ["A* path from the start", "its local goal g^l", "every 2 m of the path", "obstacle", "\nstart\n"] {
+        assert!(s.contains(needle), "missing {needle:?}");
+    }
+    let labels = s.match_indices("d_g ").filter(|(i, _)| s[i + 4..].starts_with(|c: char| c.is_ascii_digit()));
+    assert_eq!(labels.count(), plan.samples.len(), "one d_g label per point");
+    for sample in &plan.samples {
+        assert!(s.contains(&format!("d_g {} m", crate::style::fmt_num(sample.d_g))));
+    }
+    let bare = crate::method::LocalGoalPlan { samples: Vec::new(), path: Vec::new(), ..plan };
+    let p = dir.join("bare.svg");
+    local_goals_svg(&p, "nothing", &sc, &bare).unwrap();
+    assert!(read_svg(&p).contains("goal"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn reward_figure_has_a_panel_per_fov_and_local_goal_direction() {
+    let sc = Scenario::load("paper_s1").unwrap();
+    let maps = reward_maps(&sc, &Default::default(), Default::default());
+    let dir = temp_dir("fig2");
+    let p = dir.join("fig2.svg");
+    reward_maps_svg(&p, "Fig. 2", &maps).unwrap();
+    let s = read_svg(&p);
+    for (row, fov) in ["(a) FOV π/6", "(b) FOV π/3"].iter().zip(FIG2_FOVS) {
+        for angle in FIG2_GOAL_ANGLES {
+            let caption = format!("{row}, g^l at {}", super::reward_map::angle_label(angle));
+            assert!(s.contains(&caption), "missing {caption:?} (FOV {fov})");
+        }
+    }
+    assert!(s.contains("g^l at −2 rad") && s.contains("g^l at 1 rad"));
+    let cells = FIG2_FOVS.len() * FIG2_GOAL_ANGLES.len() * REWARD_SECTORS * REWARD_RINGS;
+    assert!(s.matches("<polygon").count() >= cells, "every cell is drawn");
+    // The scale's ends are the extreme cells, a little short of Eq. 9's extremes at v_pref
+    // straight at g^l with FOV π/3 and straight away from it with FOV π/6.
+    let rewards = || maps.panels.iter().flat_map(|p| &p.cells).map(|c| c.reward);
+    let (lo, hi) = (rewards().fold(f64::INFINITY, f64::min), rewards().fold(f64::NEG_INFINITY, f64::max));
+    let pi = std::f64::consts::PI;
+    let (best, worst) = (pi / 3.0 * 25.0 * 0.25, (pi / 6.0 - pi) * 25.0 * 0.25);
+    assert!(hi < best && hi > 0.85 * best && lo > worst && lo < 0.85 * worst, "{lo} … {hi}");
+    for (end, what) in [(hi, "(reward)"), (lo, "(punishment)")] {
+        let label = format!("{} {what}", tick_label(end, 0.1)).replace('-', "−");
+        assert!(s.contains(&label), "missing {label:?}");
+    }
+    let empty = crate::method::RewardMaps { panels: Vec::new(), ..maps };
+    let p = dir.join("empty.svg");
+    reward_maps_svg(&p, "nothing", &empty).unwrap();
+    assert!(read_svg(&p).contains("no panel"));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn observed_pedestrians_differ_from_the_truth_by_the_observation_noise() {
+    let sc = Scenario::load("paper_s1").unwrap();
+    let sigma = sc.spec.crowd.observation_noise;
+    assert!(sigma > 0.0);
+    let t = trajectory(&sc, 0);
+    let mut errors = Vec::new();
+    for f in &t.frames {
+        assert_eq!(f.observed_humans.len(), f.humans.len());
+        for (seen, truth) in f.observed_humans.iter().zip(&f.humans) {
+            errors.extend([seen.x - truth.x, seen.y - truth.y]);
+        }
+    }
+    // Gaussian noise has no hard bound; beyond 6σ is a one-in-10⁹ event, so this is the bound.
+    assert!(errors.iter().all(|e| e.abs() <= 6.0 * sigma), "{:?}", errors.iter().fold(0.0f64, |m, e| m.max(e.abs())));
+    let n = errors.len() as f64;
+    let std = (errors.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+    assert!(n > 200.0 && (0.8 * sigma..1.2 * sigma).contains(&std), "σ measured {std} over {n} values");
+    let dir = temp_dir("fig5");
+    let p = dir.join("fig5.svg");
+    observed_pedestrians_svg(&p, "Fig. 5", &sc, "A* follow", &t, sigma).unwrap();
+    let s = read_svg(&p);
+    for j in 1..=t.human_radii.len() {
+        assert!(s.contains(&format!("pedestrian {j}: true path")));
+    }
+    assert!(s.contains("observed, one dot per decision") && s.contains("σ = 0.05 m") && s.contains("robot: A* follow"));
+    let observations: usize = t.frames.iter().map(|f| f.observed_humans.len()).sum();
+    assert!(s.matches("<circle").count() >= observations, "a dot per observation");
+    for (k, case) in [empty(&t), without_pedestrians(&t)].iter().enumerate() {
+        let p = dir.join(format!("e{k}.svg"));
+        observed_pedestrians_svg(&p, "nothing", &sc, "none", case, sigma).unwrap();
+        read_svg(&p);
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
 }
