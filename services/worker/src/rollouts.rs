@@ -3,10 +3,11 @@
 //! as one [`RolloutSegment`] tagged with the policy version that acted, and one
 //! [`EpisodeSummary`] per finished episode.
 //!
-//! A worker never waits for the learner: once a new version arrives it acts with it from the
-//! next segment on, and until then it goes on with the one it has. The learner trains on the
-//! current version's segments and drops (and counts) older ones, so no worker count or speed
-//! can stall it, and the simulation thread's niceness leaves the cores to the learner's update.
+//! Once each of its streams has published a segment of the current version, a worker waits for
+//! the next version — at most [`NEXT_VERSION_WAIT`], so that fewer streams in the cluster than a
+//! PPO update needs cannot stall it: it then goes on with the version it has. On 2 cores this
+//! leaves the learner's update the CPU instead of simulating segments that would be stale. The
+//! learner trains on the current version's segments and drops (and counts) older ones.
 
 use crate::{WorkerConfig, WorkerMetrics};
 use anyhow::{Context, Result};
@@ -125,6 +126,28 @@ pub(crate) async fn run(
 
 type Sink<'a> = &'a mut dyn FnMut(&[u8]) -> Result<()>;
 
+/// The longest a worker waits for the next policy version after a round of segments.
+pub(crate) const NEXT_VERSION_WAIT: Duration = Duration::from_secs(60);
+
+/// Waits until weights newer than `order` arrive, `stop` is set or [`NEXT_VERSION_WAIT`]
+/// passes, beating the heartbeat.
+fn wait_for_next(inbox: &Inbox, order: (u64, u64), stop: &AtomicBool, metrics: &WorkerMetrics) -> Result<()> {
+    let until = std::time::Instant::now() + NEXT_VERSION_WAIT;
+    let mut slot = inbox.weights.lock().map_err(|_| anyhow::anyhow!("poisoned weights lock"))?;
+    while !stop.load(Ordering::Relaxed) && std::time::Instant::now() < until {
+        if slot.as_ref().is_some_and(|r| r.header.order() > order) {
+            break;
+        }
+        metrics.heartbeat.beat();
+        slot = inbox
+            .arrived
+            .wait_timeout(slot, Duration::from_millis(200))
+            .map_err(|_| anyhow::anyhow!("poisoned weights lock"))?
+            .0;
+    }
+    Ok(())
+}
+
 /// The rollout loop of the simulation thread.
 fn simulate(
     cfg: &WorkerConfig,
@@ -196,6 +219,7 @@ fn simulate(
                 break;
             }
         }
+        wait_for_next(inbox, policy.header.order(), stop, metrics)?;
     }
     Ok(())
 }
