@@ -100,7 +100,10 @@ pub struct Losses {
 }
 
 /// The clipped surrogate and clipped value losses.
-#[allow(clippy::too_many_arguments)]
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the losses read six tensors of one minibatch and the config; a struct would only rename them"
+)]
 pub fn losses(
     new_log_probs: &Tensor,
     old_log_probs: &Tensor,

@@ -47,7 +47,7 @@ pub(super) fn section(spec: &ReportSpec, runs: &Runs) -> String {
         }
         let success = share(on_circle, Outcome::Success);
         let mut t = Table::new(
-            &format!("{name}_reference"),
+            format!("{name}_reference"),
             ["Setting", "Episodes", "Success", "Collision", "Timeout", "Time", "Path (m)", "Discomfort"],
         );
         for (label, recs) in [("circle_crossing (ours)".to_string(), on_circle), (format!("{setting} (its own)"), own)]
