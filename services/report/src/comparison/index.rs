@@ -294,8 +294,9 @@ impl<'a> Writer<'a> {
         }
         let _ = writeln!(
             md,
-            "The two learned policies are trained on different rewards (Social A*: Eq. 9; SARL*: CrowdNav's), \
-             so their curves are drawn apart and their scales are not comparable.\n"
+            "The learned policies are trained on different rewards (Social A*: Eq. 9; SARL*: CrowdNav's; IARL: \
+             its reference's, per step with γ 0.99), so their curves are drawn apart and their scales are not \
+             comparable.\n"
         );
         let _ = writeln!(md, "## Files\n");
         let _ = writeln!(
