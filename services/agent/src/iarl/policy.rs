@@ -126,7 +126,10 @@ impl IarlActor {
         let batch = self.batch(net)?;
         let start = Tensor::new(&[if self.starting { 1.0f32 } else { 0.0 }], &self.device)?;
         let out = net.step(&batch, &self.hidden, &start)?;
-        self.hidden = out.hidden;
+        // Detached: the weights are trainable variables, so the state carries its computation
+        // graph, and kept across steps that graph would chain every step of the run (memory
+        // without bound, and a stack overflow when it is finally dropped).
+        self.hidden = out.hidden.detach();
         self.starting = false;
         let mean = out.mean.flatten_all()?.to_vec1::<f32>()?;
         let raw: [f32; ACTION_DIM] = match rng {
@@ -193,6 +196,31 @@ impl Policy for IarlPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_gru_state_carries_no_graph_across_decisions() {
+        let cfg = IarlNetConfig {
+            self_attention: 8,
+            heads: 2,
+            hidden: 8,
+            rnn: 4,
+            attention: 4,
+            embedding: 4,
+            ..Default::default()
+        };
+        let net = IarlNet::new(&cfg, &Device::Cpu).unwrap();
+        let scenario = socialstar_sim::scenario::Scenario::load("circle_crossing").unwrap();
+        let mut env = socialstar_sim::env::Env::new(scenario, socialstar_sim::env::EnvConfig::default()).unwrap();
+        env.reset(0).unwrap();
+        let mut actor = IarlActor::new(&cfg, 0.25, &net, &Device::Cpu).unwrap();
+        for _ in 0..3000 {
+            let obs = env.observation().clone();
+            actor.observe(&obs);
+            actor.decide(&net, &obs, env.world(), None).unwrap();
+        }
+        // A chained graph of 3000 steps overflows a small stack when it is dropped.
+        std::thread::Builder::new().stack_size(256 * 1024).spawn(move || drop(actor)).unwrap().join().unwrap();
+    }
 
     #[test]
     fn commands_are_clipped_to_v_pref_and_non_finite_ones_stop() {
