@@ -65,7 +65,8 @@ pub(super) fn section(spec: &ReportSpec, runs: &Runs) -> String {
         }
         match *name {
             "sarl-star" => {
-                let verdict = if success >= SARL_STAR_FLOOR { "meets" } else { "is **below**" };
+                // Bold ends after punctuation: the report escapes a `*` that follows a letter.
+                let verdict = if success >= SARL_STAR_FLOOR { "meets (**met.**)" } else { "is below (**not met.**)" };
                 let _ = writeln!(
                     md,
                     "### SARL*\n\nTrained by `socialstar train --config configs/sarl_star.toml` as CrowdNav trains SARL: \

@@ -219,17 +219,18 @@ pub(super) fn verdict(spec: &ReportSpec, runs: &Runs) -> String {
 /// (success rate, mean time over successes) of one policy on one row.
 type Standing = (f64, Option<f64>);
 
-/// Whether `a` beats `b` in the paper's order: success first, then time.
+/// Whether `a` beats `b` in the paper's order: success first, then time. (The bold ends after
+/// punctuation: the report escapes a `*` that follows a letter.)
 fn beats(a: Standing, b: Standing) -> &'static str {
     const TIE: f64 = 1e-9;
     if a.0 > b.0 + TIE {
-        return "**yes**";
+        return "**yes.**";
     }
     if a.0 + TIE < b.0 {
         return "no";
     }
     match (a.1, b.1) {
-        (Some(x), Some(y)) if x < y => "**yes** (same success, quicker)",
+        (Some(x), Some(y)) if x < y => "**yes:** same success, quicker",
         (Some(x), Some(y)) if x > y => "no (same success, slower)",
         (None, None) => "tie (neither succeeds)",
         _ => "tie",
@@ -299,9 +300,9 @@ mod versus_tests {
 
     #[test]
     fn success_comes_before_time() {
-        assert_eq!(beats((1.0, Some(30.0)), (0.9, Some(10.0))), "**yes**", "more successes win however slow");
+        assert_eq!(beats((1.0, Some(30.0)), (0.9, Some(10.0))), "**yes.**", "more successes win however slow");
         assert_eq!(beats((0.8, Some(10.0)), (0.9, Some(30.0))), "no");
-        assert_eq!(beats((0.9, Some(12.0)), (0.9, Some(13.0))), "**yes** (same success, quicker)");
+        assert_eq!(beats((0.9, Some(12.0)), (0.9, Some(13.0))), "**yes:** same success, quicker");
         assert_eq!(beats((0.9, Some(14.0)), (0.9, Some(13.0))), "no (same success, slower)");
         assert_eq!(beats((0.0, None), (0.0, None)), "tie (neither succeeds)");
     }
