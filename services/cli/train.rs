@@ -117,7 +117,9 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let log = out.join("train_log.csv");
     reward_curve(&log, &out.join("reward_curve.svg"))?;
     eprintln!("evaluating {} on circle_crossing", chosen.display());
-    let metrics = final_evaluation(&chosen, &cfg, args.eval_episodes, &out.join("eval"))?;
+    let name = cfg.agent.network.layout.policy_name();
+    let mut policy = load_learned(name, &chosen, &cfg)?;
+    let metrics = final_evaluation(&mut policy, name, &cfg, args.eval_episodes, &out.join("eval"))?;
     let mut record = checkpoint::load_record(&chosen)?;
     fill_from_log(&mut record, &log)?;
     let validation = match validation {
@@ -127,15 +129,20 @@ pub fn run(args: TrainArgs) -> Result<()> {
     record.evaluation = serde_json::json!({ "circle_crossing": metrics, "validation": validation });
     let (net, _) = checkpoint::load(&chosen, &socialstar_agent::Device::Cpu)?;
     checkpoint::save(&out.join("model.safetensors"), &net, &record)?;
+    print_final(&metrics, &out.join("model.safetensors"));
+    Ok(())
+}
+
+/// The last lines on stdout: the final evaluation's rates and the model's path.
+fn print_final(metrics: &Metrics, model: &Path) {
     println!(
         "circle_crossing ({} episodes): success {:.3}, collision {:.3}, timeout {:.3}\nmodel: {}",
         metrics.episodes,
         metrics.success_rate,
         metrics.collision_rate,
         metrics.timeout_rate,
-        out.join("model.safetensors").display()
+        model.display()
     );
-    Ok(())
 }
 
 /// IARL (`cluster.learner.algorithm = "ppo"`): PPO through the cluster (workers in rollout
@@ -182,42 +189,32 @@ fn train_iarl(cfg: &Config, args: &TrainArgs) -> Result<()> {
             }
         })?;
         reward_curve(&out.join("train_log.csv"), &out.join("reward_curve.svg"))?;
-        let (net, _) = socialstar_agent::iarl::checkpoint::load(&latest, &socialstar_agent::Device::Cpu)?;
-        let record = socialstar_agent::iarl::checkpoint::load_record(&latest)?;
+        let (net, record) = socialstar_agent::iarl::checkpoint::load(&latest, &socialstar_agent::Device::Cpu)?;
         socialstar_agent::iarl::checkpoint::save(&model, &net, &record)?;
         episodes = socialstar_report::train_log::read(&out.join("train_log.csv"))?.last().map(|r| r.episodes);
     }
     let mut policy = socialstar_agent::registry::load_iarl(&model)?;
-    let scenario = Scenario::load("circle_crossing")?;
-    let mut env = Env::new(scenario, cfg.env)?;
-    let records = evaluate(&mut env, &mut policy, args.eval_episodes, 0, 0)?;
-    let metrics = Metrics::summarize("circle_crossing", "iarl", 0, &records);
-    let dir = out.join("eval");
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    std::fs::write(dir.join("metrics.json"), serde_json::to_string_pretty(&metrics)? + "\n")?;
-    let mut record = socialstar_agent::iarl::checkpoint::load_record(&model)?;
-    let (net, _) = socialstar_agent::iarl::checkpoint::load(&model, &socialstar_agent::Device::Cpu)?;
+    let metrics = final_evaluation(&mut policy, "iarl", cfg, args.eval_episodes, &out.join("eval"))?;
+    let (net, mut record) = socialstar_agent::iarl::checkpoint::load(&model, &socialstar_agent::Device::Cpu)?;
     record.evaluation = serde_json::json!({ "circle_crossing": metrics });
     record.episodes = episodes.unwrap_or(record.episodes);
     socialstar_agent::iarl::checkpoint::save(&model, &net, &record)?;
-    println!(
-        "circle_crossing ({} episodes): success {:.3}, collision {:.3}, timeout {:.3}\nmodel: {}",
-        metrics.episodes,
-        metrics.success_rate,
-        metrics.collision_rate,
-        metrics.timeout_rate,
-        model.display()
-    );
+    print_final(&metrics, &model);
     Ok(())
 }
 
-/// Evaluates a checkpoint on circle_crossing's test seeds and writes metrics.json there.
-fn final_evaluation(path: &Path, cfg: &Config, episodes: usize, dir: &Path) -> Result<Metrics> {
-    let name = cfg.agent.network.layout.policy_name();
-    let mut policy = load_learned(name, path, cfg)?;
+/// Evaluates a trained policy on circle_crossing's test seeds and writes metrics.json and the
+/// trajectories of the first 5 episodes there.
+fn final_evaluation(
+    policy: &mut dyn socialstar_sim::policy::Policy,
+    name: &str,
+    cfg: &Config,
+    episodes: usize,
+    dir: &Path,
+) -> Result<Metrics> {
     let scenario = Scenario::load("circle_crossing")?;
     let mut env = Env::new(scenario.clone(), cfg.env)?;
-    let records = evaluate(&mut env, &mut policy, episodes, 0, 5)?;
+    let records = evaluate(&mut env, policy, episodes, 0, 5)?;
     let metrics = Metrics::summarize("circle_crossing", name, 0, &records);
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     std::fs::write(dir.join("metrics.json"), serde_json::to_string_pretty(&metrics)? + "\n")?;

@@ -11,6 +11,7 @@
 use super::features::{GraphObs, Tracker};
 use super::net::{log_prob, GraphBatch, IarlNet, ACTION_DIM};
 use super::IarlNetConfig;
+use crate::lookahead::robot_of;
 use crate::sarl_star::{costmap_blocks, COSTMAP_HORIZON_S, ESCAPE_TURN};
 use candle_core::{Device, Result, Tensor};
 use rand::Rng;
@@ -52,18 +53,6 @@ pub fn costmap_checked(world: &World, robot: &Robot, action: Action) -> Action {
     match robot.kinematics {
         Kinematics::Unicycle => Action::Rot { v: 0.0, rotation: ESCAPE_TURN },
         Kinematics::Holonomic => Action::STOP,
-    }
-}
-
-fn robot_of(obs: &Observation, world: &World) -> Robot {
-    Robot {
-        pos: obs.pos,
-        vel: obs.vel,
-        heading: obs.heading,
-        radius: obs.radius,
-        v_pref: obs.v_pref,
-        kinematics: world.kinematics,
-        max_rotation: world.max_rotation,
     }
 }
 
